@@ -183,7 +183,16 @@ def assemble_vehicle(
 
 
 class Recorder:
-    """Trajectory rows (docs/ARCHITECTURE.md keys) of one flight, preallocated in blocks."""
+    """Trajectory rows (docs/ARCHITECTURE.md keys) of one flight, preallocated in blocks.
+
+    A row is written straight into the arrays from views into ``MjData`` (bound once per
+    data object); its clearance and cross-track error come from
+    :meth:`Monitor.clearance_and_cross_track`, which reuses the monitor's values when it
+    has just observed the same state.
+    """
+
+    KEYS = ("t", "qpos", "qvel", "ctrl", "pos", "speed", "clearance", "cross_track",
+            "leg", "mode", "thrust", "pos_ref", "yaw")
 
     def __init__(self, world: World, monitor: Monitor, capacity: int = 4096) -> None:
         model = world.model
@@ -195,40 +204,61 @@ class Recorder:
                         "pos": (3,), "speed": (), "clearance": (), "cross_track": (),
                         "leg": (), "mode": (), "thrust": (nu,), "pos_ref": (3,), "yaw": ()}
         self._dtypes = {"leg": np.int32, "mode": np.int8}
-        self._buf = {k: np.zeros((capacity, *s), dtype=self._dtypes.get(k, float))
+        self._buf = {k: np.zeros((max(int(capacity), 1), *s),
+                                 dtype=self._dtypes.get(k, float))
                      for k, s in self._shapes.items()}
+        self._cols = tuple(self._buf[k] for k in self.KEYS)
+        self._data: mujoco.MjData | None = None
         self.n = 0
 
-    def _add(self, **row: Any) -> None:
-        if self.n == len(self._buf["t"]):
-            self._buf = {k: np.concatenate([v, np.zeros_like(v)]) for k, v in self._buf.items()}
-        for k, v in row.items():
-            self._buf[k][self.n] = v
-        self.n += 1
+    def _bind(self, data: mujoco.MjData) -> None:
+        qa, da, acts = self._qa, self._da, self._acts
+        self._data = data
+        self._v_qpos, self._v_qvel = data.qpos, data.qvel
+        self._v_pos, self._v_quat = data.qpos[qa : qa + 3], data.qpos[qa + 3 : qa + 7]
+        self._v_vel = data.qvel[da : da + 3]
+        a0 = int(acts[0]) if len(acts) else 0
+        if np.array_equal(acts, np.arange(a0, a0 + len(acts))):
+            self._v_ctrl = data.ctrl[a0 : a0 + len(acts)]
+            self._v_thrust = data.actuator_force[a0 : a0 + len(acts)]
+        else:
+            self._v_ctrl = self._v_thrust = None
+
+    def _grow(self) -> None:
+        self._buf = {k: np.concatenate([v, np.zeros_like(v)]) for k, v in self._buf.items()}
+        self._cols = tuple(self._buf[k] for k in self.KEYS)
 
     def sample(self, data: mujoco.MjData, ref: GuidanceOutput | None, mode: int) -> None:
         """One row: the state in ``data``, the last guidance reference and mode."""
-        qa, da, acts, monitor = self._qa, self._da, self._acts, self._monitor
-        pos = data.qpos[qa : qa + 3]
-        ct, _ = monitor.cross_track(data.xpos[monitor.vehicle_body])
-        q = data.qpos[qa + 3 : qa + 7]
-        yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]),
-                         1.0 - 2.0 * (q[2] ** 2 + q[3] ** 2))
-        self._add(
-            t=data.time,
-            qpos=data.qpos,
-            qvel=data.qvel,
-            ctrl=data.ctrl[acts],
-            pos=pos,
-            speed=float(np.linalg.norm(data.qvel[da : da + 3])),
-            clearance=float(monitor.clearance(data).min()),
-            cross_track=ct,
-            leg=0 if ref is None else int(ref.segment),
-            mode=mode,
-            thrust=data.actuator_force[acts],
-            pos_ref=pos if ref is None else ref.position_ref,
-            yaw=yaw,
-        )
+        if data is not self._data:
+            self._bind(data)
+        n = self.n
+        if n == len(self._cols[0]):
+            self._grow()
+        (t_, qpos_, qvel_, ctrl_, pos_, speed_, clear_, ct_, leg_, mode_, thrust_, ref_,
+         yaw_) = self._cols
+        pos = self._v_pos
+        clearance, ct = self._monitor.clearance_and_cross_track(data)
+        q0, q1, q2, q3 = self._v_quat.tolist()
+        v = self._v_vel
+        t_[n] = data.time
+        qpos_[n] = self._v_qpos
+        qvel_[n] = self._v_qvel
+        if self._v_ctrl is not None:
+            ctrl_[n] = self._v_ctrl
+            thrust_[n] = self._v_thrust
+        else:
+            ctrl_[n] = data.ctrl[self._acts]
+            thrust_[n] = data.actuator_force[self._acts]
+        pos_[n] = pos
+        speed_[n] = math.sqrt(v.dot(v))  # np.linalg.norm of a vector: sqrt(x . x)
+        clear_[n] = clearance
+        ct_[n] = ct
+        leg_[n] = 0 if ref is None else int(ref.segment)
+        mode_[n] = mode
+        ref_[n] = pos if ref is None else ref.position_ref
+        yaw_[n] = math.atan2(2.0 * (q0 * q3 + q1 * q2), 1.0 - 2.0 * (q2**2 + q3**2))
+        self.n = n + 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The rows so far, one array per key (copies)."""

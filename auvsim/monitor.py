@@ -39,6 +39,7 @@ trust the guidance or the controller, so it can catch their mistakes:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -69,6 +70,50 @@ ELECTRICAL_MODEL = (
     "T200 current at the PWM that makes thruster i's actual force, V the battery voltage"
 )
 DISTANCE_CAP = 1.0e4  # m; mj_geomDistance clips at distmax, far above any farm size
+PRUNE_RADIUS = 0.5  # m: the vehicle moves this far before the clearance bounds are renewed
+BOUND_SLACK = 1.0e-6  # m taken off every clearance lower bound, far above its rounding
+
+
+def pairwise_sum(x: Sequence[float]) -> float:
+    """``numpy.add.reduce`` of a contiguous float64 vector, bit for bit, on plain floats.
+
+    NumPy's pairwise summation, added to its identity 0.0: fewer than 8 terms in order;
+    up to 128 eight running sums combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) +
+    (r6 + r7)) and the rest added in order; above that the halves (the first a multiple
+    of 8), recursively. ``tests/test_monitor.py`` checks it against NumPy.
+    """
+    return 0.0 + _pairwise(x)
+
+
+def _pairwise(x: Sequence[float]) -> float:
+    n = len(x)
+    if n < 8:
+        res = 0.0
+        for v in x:
+            res += v
+        return res
+    if n <= 128:
+        r0, r1, r2, r3, r4, r5, r6, r7 = x[:8]
+        i = 8
+        end = n - n % 8
+        while i < end:
+            r0 += x[i]
+            r1 += x[i + 1]
+            r2 += x[i + 2]
+            r3 += x[i + 3]
+            r4 += x[i + 4]
+            r5 += x[i + 5]
+            r6 += x[i + 6]
+            r7 += x[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += x[i]
+            i += 1
+        return res
+    half = n // 2
+    half -= half % 8
+    return _pairwise(x[:half]) + _pairwise(x[half:])
 
 
 @dataclass
@@ -140,6 +185,24 @@ class Sample:
     in_contact: bool
 
 
+_SAMPLE_SET = tuple(getattr(Sample, f.name).__set__ for f in dataclasses.fields(Sample))
+
+
+def _sample(t: float, position: np.ndarray, clearance: float, nearest_obstacle: str,
+            cross_track: float, segment: int, in_contact: bool) -> Sample:
+    """``Sample(...)`` without the frozen dataclass's ``object.__setattr__`` per field."""
+    s = object.__new__(Sample)
+    st, sp, sc, sn, sx, sg, si = _SAMPLE_SET
+    st(s, t)
+    sp(s, position)
+    sc(s, clearance)
+    sn(s, nearest_obstacle)
+    sx(s, cross_track)
+    sg(s, segment)
+    si(s, in_contact)
+    return s
+
+
 @dataclass
 class MonitorResult:
     """Everything the monitor concluded over the run (the core of run.json)."""
@@ -179,7 +242,24 @@ class MonitorResult:
 
 
 class Monitor:
-    """Watches a running simulation; see the module docstring for what it measures."""
+    """Watches a running simulation; see the module docstring for what it measures.
+
+    The per-observation work is kept to plain floats and views into ``MjData`` bound
+    once per data object (:meth:`_bind`). The clearance skips an obstacle only where a
+    lower bound (below) proves that its exact distance could change nothing recorded:
+
+    - the bound: every hull geom lies in a ball of radius r about the vehicle body's
+      origin x (r = max |geom offset| + ``geom_rbound``), and every static obstacle in
+      its own bounding ball (centre c, radius R = ``geom_rbound``) or, for a plane, below
+      it; so d ≥ |x - c| - R - r (d ≥ n·(x - p) - r for a plane), which is 1-Lipschitz
+      in x. At an anchor x0 the bounds b_j are taken once (less ``BOUND_SLACK``); within
+      ``PRUNE_RADIUS`` ρ of x0, d_j ≥ b_j - ρ;
+    - an observation skips obstacle j only while b_j - ρ > max(its minimum so far, 0)
+      (so its per-obstacle minimum and the negative-distance backstop cannot change)
+      and the smallest such bound exceeds this observation's minimum over the others
+      (so the overall minimum and its obstacle are the same); otherwise it measures
+      every obstacle. A non-finite vehicle pose measures every obstacle.
+    """
 
     def __init__(
         self,
@@ -220,6 +300,11 @@ class Monitor:
         self._act: slice | np.ndarray = (
             slice(a0, a0 + len(self.actuators)) if contiguous else self.actuators
         )
+        s0 = int(self._sites[0]) if len(self._sites) else 0
+        self._site_slice: slice | None = (
+            slice(s0, s0 + len(self._sites))
+            if np.array_equal(self._sites, np.arange(s0, s0 + len(self._sites))) else None
+        )
         self._gear_lin = model.actuator_gear[self.actuators, :3].copy()  # (n, 3) site frame
         rng = model.actuator_ctrlrange[self.actuators]
         limited = model.actuator_ctrllimited[self.actuators].astype(bool)
@@ -227,6 +312,7 @@ class Monitor:
         eps = 1e-6 * np.maximum(span, 1.0)
         self._ctrl_lo = np.where(limited, rng[:, 0] + eps, -np.inf)
         self._ctrl_hi = np.where(limited, rng[:, 1] - eps, np.inf)
+        self._lo_hi = list(zip(self._ctrl_lo.tolist(), self._ctrl_hi.tolist(), strict=True))
         self.current = current
         self._moving_water = current is not None and not current.is_still
         self.time_limit = time_limit
@@ -247,12 +333,44 @@ class Monitor:
             for j, i in enumerate(inspection_waypoints)
         ]
         self._insp_pos = w[list(inspection_waypoints)].reshape(-1, 3)
+        self._insp_rel = np.empty_like(self._insp_pos)
+        self._insp_d2 = np.empty(len(self._insp))
 
         self._fromto = np.zeros(6)
         self._warn0 = np.zeros(len(mujoco.MjData(model).warning.number), dtype=np.int32)
+        self._warn0_bytes = self._warn0.tobytes()
         self._tol2 = self.arrival_tolerance**2
         self._t_ok = 0.0
+        self._setup_bounds(model)
+        self._data: mujoco.MjData | None = None
         self._reset_accumulators()
+
+    def _setup_bounds(self, model: mujoco.MjModel) -> None:
+        """The clearance bounds of the class docstring: which obstacles have one."""
+        body = self.vehicle_body
+        hulls = self.hull_geoms
+        self._one_hull = len(hulls) == 1
+        on_body = all(int(model.geom_bodyid[h]) == body for h in hulls)
+        rb = [float(model.geom_rbound[h]) for h in hulls]
+        # a hull geom with rbound 0 is a plane or a height field: no bounding ball
+        self._r_hull = max(
+            math.hypot(*model.geom_pos[h].tolist()) + r for h, r in zip(hulls, rb, strict=True)
+        ) if on_body and min(rb) > 0.0 else math.inf
+        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
+        self._balls: list[int] = []  # obstacle indices bounded by a ball
+        self._planes: list[int] = []  # obstacle indices that are static planes
+        self._always: list[int] = []  # obstacle indices measured at every observation
+        self._radius: dict[int, float] = {}
+        for j, g in enumerate(self.obstacle_geoms):
+            static = int(model.geom_bodyid[g]) == 0
+            if static and math.isfinite(self._r_hull) and int(model.geom_type[g]) == plane:
+                self._planes.append(j)
+            elif static and math.isfinite(self._r_hull) and float(model.geom_rbound[g]) > 0.0:
+                self._balls.append(j)
+                self._radius[j] = float(model.geom_rbound[g])
+            else:
+                self._always.append(j)
+        self._prunable = bool(self._balls or self._planes)
 
     # -----------------------------------------------------------------------------------
 
@@ -262,7 +380,7 @@ class Monitor:
         self._min_clear = math.inf
         self._min_clear_t = 0.0
         self._min_clear_obs = ""
-        self._by_obs = dict.fromkeys(self.obstacle_names, math.inf)
+        self._by = [math.inf] * len(self.obstacle_names)  # per obstacle, obstacle order
         self._ct_sq = 0.0
         self._ct_max = 0.0
         self._n = 0
@@ -275,27 +393,50 @@ class Monitor:
         self._sat = np.zeros(len(self.actuators))
         self._max_pen = 0.0
         self._path = 0.0
-        self._prev_pos: np.ndarray | None = None
+        self._prev_pos: list[float] | None = None
         self._insp_min2 = np.full(len(self._insp), np.inf)
+        self._anchor: list[float] | None = None
+        self._last: tuple[mujoco.MjData, bytes, float | None, float] | None = None
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Views into ``data`` read at every observation (its buffers never move)."""
+        self._data = data
+        act = self._act
+        self._v_pos = data.xpos[self.vehicle_body]
+        self._v_quat = data.xquat[self.vehicle_body]
+        self._v_qpos, self._v_qvel, self._v_qacc = data.qpos, data.qvel, data.qacc
+        self._v_warn = data.warning.number
+        if isinstance(act, slice):
+            self._v_force = data.actuator_force[act]
+            self._v_speed = data.actuator_velocity[act]
+            self._v_ctrl = data.ctrl[act]
+        ss = self._site_slice
+        if ss is not None:
+            self._v_site_xmat = data.site_xmat[ss].reshape(-1, 3, 3)
+            self._v_site_xpos = data.site_xpos[ss]
 
     def start(self, data: mujoco.MjData) -> None:
         """Begin a run: forget earlier observations and take the warning baseline."""
         self._reset_accumulators()
         self._warn0 = data.warning.number.copy()
+        self._warn0_bytes = self._warn0.tobytes()
         self._t_ok = float(data.time)
-        self._prev_pos = data.xpos[self.vehicle_body].copy()
+        self._prev_pos = data.xpos[self.vehicle_body].tolist()
         for r in self._insp:
             r.min_distance_m, r.t_reached, r.time_within_s = math.inf, None, 0.0
 
     def check(self, data: mujoco.MjData) -> tuple[str, str] | None:
         """A stop ``(status, message)`` if the run must end now, else ``None``."""
+        if data is not self._data:
+            self._bind(data)
+        isfinite = math.isfinite
         if not (
-            np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
-            and np.isfinite(data.qacc).all()
+            all(map(isfinite, self._v_qpos.tolist())) and all(map(isfinite, self._v_qvel.tolist()))
+            and all(map(isfinite, self._v_qacc.tolist()))
         ):
             return "diverged", f"the simulation state became non-finite at t = {data.time:.3f} s"
-        counts = data.warning.number
-        if (counts > self._warn0).any():
+        counts = self._v_warn
+        if counts.tobytes() != self._warn0_bytes and (counts > self._warn0).any():
             new = np.flatnonzero(counts > self._warn0)
             name = mujoco.mjtWarning(int(new[0])).name
             # MuJoCo resets the state (and its clock) on a bad acceleration: report the
@@ -332,6 +473,88 @@ class Monitor:
             h = hulls[0]
             return [dist(m, data, h, og, cap, ft) for og in self.obstacle_geoms]
         return [min(dist(m, data, h, og, cap, ft) for h in hulls) for og in self.obstacle_geoms]
+
+    def _distance(self, data: mujoco.MjData, j: int) -> float:
+        """Signed distance (m) from the hull to obstacle ``j``, as :meth:`_clearance`."""
+        m, ft, dist, og = self.model, self._fromto, mujoco.mj_geomDistance, self.obstacle_geoms[j]
+        if self._one_hull:
+            return dist(m, data, self.hull_geoms[0], og, DISTANCE_CAP, ft)
+        return min(dist(m, data, h, og, DISTANCE_CAP, ft) for h in self.hull_geoms)
+
+    def _bounds_at(self, data: mujoco.MjData, p: list[float]) -> None:
+        """Renew the anchor at the vehicle origin ``p``: bounds, skip list and floor."""
+        x, y, z = p
+        r, slack, cap = self._r_hull, BOUND_SLACK, DISTANCE_CAP
+        gx, gm = data.geom_xpos, data.geom_xmat
+        lb: dict[int, float] = {}
+        for j in self._balls:
+            cx, cy, cz = gx[self.obstacle_geoms[j]].tolist()
+            b = math.dist((x, y, z), (cx, cy, cz))
+            lb[j] = min(b - self._radius[j] - r - slack, cap)
+        for j in self._planes:
+            g = self.obstacle_geoms[j]
+            px, py, pz = gx[g].tolist()
+            mat = gm[g].tolist()  # the plane's normal is its frame's z axis
+            b = (x - px) * mat[2] + (y - py) * mat[5] + (z - pz) * mat[8]
+            lb[j] = min(b - r - slack, cap)
+        rho, by = PRUNE_RADIUS, self._by
+        skip = {j for j, b in lb.items() if b - rho > max(by[j], 0.0)}
+        self._active = [j for j in range(len(by)) if j not in skip]
+        self._floor = min((lb[j] for j in skip), default=math.inf) - rho
+        self._lb = lb
+        self._order = sorted(lb, key=lb.__getitem__)  # nearest bound first
+        self._anchor = [x, y, z]
+
+    def _pose_finite(self, p: list[float]) -> bool:
+        """The vehicle origin ``p`` and attitude are finite (a sum overflows only far
+        beyond any farm: then this says no, and every obstacle is measured)."""
+        q0, q1, q2, q3 = self._v_quat.tolist()
+        return math.isfinite(p[0] + p[1] + p[2] + q0 + q1 + q2 + q3)
+
+    def _min_clearance(self, data: mujoco.MjData) -> float:
+        """``float(np.min(self.clearance(data)))``, exact, measuring the obstacles nearest
+        by the bounds first and stopping where the next bound exceeds the minimum so far."""
+        if data is not self._data:
+            self._bind(data)
+        p = self._v_pos.tolist()
+        if self._prunable and self._pose_finite(p):
+            a = self._anchor
+            delta = math.dist(p, a) if a is not None else math.inf
+            if not delta <= PRUNE_RADIUS:
+                self._bounds_at(data, p)
+                delta = 0.0
+            best = math.inf
+            for j in self._always:
+                c = self._distance(data, j)
+                if c < best:
+                    best = c
+            lb = self._lb
+            for j in self._order:
+                if lb[j] - delta > best:
+                    break
+                c = self._distance(data, j)
+                if c < best:
+                    best = c
+            if best != 0.0 and math.isfinite(best):  # a zero may be a signed tie: NumPy's
+                return best
+        return float(np.array(self._clearance(data)).min())
+
+    def clearance_and_cross_track(self, data: mujoco.MjData) -> tuple[float, float]:
+        """``(min clearance, cross-track error)`` of the state in ``data`` for a trajectory
+        row: ``float(np.min(clearance(data)))`` and ``cross_track`` of the vehicle origin.
+
+        When ``data`` holds the state of the last observation (same ``qpos``), both are
+        that observation's values, else they are measured (the clearance pruned as in
+        :meth:`_min_clearance`).
+        """
+        if data is not self._data:
+            self._bind(data)
+        last = self._last
+        if last is not None and last[0] is data and last[1] == self._v_qpos.tobytes():
+            c = last[2]
+            return (self._min_clearance(data) if c is None else c), last[3]
+        ct, _ = self._ct(self._v_pos)
+        return self._min_clearance(data), ct
 
     def cross_track(self, position: np.ndarray) -> tuple[float, int]:
         """Distance (m) from ``position`` to the planned polyline, and the nearest segment."""
@@ -392,24 +615,58 @@ class Monitor:
             self._fold_contacts(touching, float(t), data.xpos[body].copy())
         return bool(touching)
 
+    def _observe_clearance(self, data: mujoco.MjData, p: list[float], finite: bool
+                           ) -> tuple[float, int, list[tuple[int, float]]]:
+        """Fold the clearance of one observation into the minima (class docstring).
+
+        Returns the minimum, its obstacle index (the first on ties, as ``min`` over all)
+        and the ``(obstacle, distance)`` pairs measured, in obstacle order.
+        """
+        by = self._by
+        pruned = finite and self._prunable
+        if pruned:
+            a = self._anchor
+            if a is None or not math.dist(p, a) <= PRUNE_RADIUS:
+                self._bounds_at(data, p)
+            active = self._active
+        else:
+            active = range(len(by))
+        dist = self._distance
+        seen = []
+        c_min, k = math.inf, -1
+        for j in active:
+            c = dist(data, j)
+            seen.append((j, c))
+            if c < by[j]:
+                by[j] = c
+            if k < 0 or c < c_min:
+                c_min, k = c, j
+        if pruned and not self._floor > c_min:  # a skipped obstacle might be the nearest
+            clear = self._clearance(data)
+            c_min = min(clear)
+            k = clear.index(c_min)
+            seen = list(enumerate(clear))
+            for j, c in seen:
+                if c < by[j]:
+                    by[j] = c
+        return c_min, k, seen
+
     def observe(self, data: mujoco.MjData, dt: float) -> Sample:
         """Fold in the state at the end of a control interval of length ``dt`` (s)."""
+        if data is not self._data:
+            self._bind(data)
         t = float(data.time)
-        pos = data.xpos[self.vehicle_body].copy()
+        pos = self._v_pos.copy()
+        p = pos.tolist()
         self._n += 1
         self._t_obs += dt
         if self._prev_pos is not None:
-            self._path += math.dist(pos, self._prev_pos)
-        self._prev_pos = pos
+            self._path += math.dist(p, self._prev_pos)
+        self._prev_pos = p
 
         # clearance, per obstacle and overall
-        clear = self._clearance(data)
-        c_min = min(clear)
-        k = clear.index(c_min)
-        by_obs = self._by_obs
-        for name, c in zip(self.obstacle_names, clear, strict=True):
-            if c < by_obs[name]:
-                by_obs[name] = c
+        finite = self._pose_finite(p)
+        c_min, k, seen = self._observe_clearance(data, p, finite)
         if c_min < self._min_clear:
             self._min_clear, self._min_clear_t = c_min, t
             self._min_clear_obs = self.obstacle_names[k]
@@ -417,24 +674,26 @@ class Monitor:
         # contacts: MuJoCo's contact list, and negative signed distance as a backstop
         touching = self._contacts(data)
         if c_min < 0.0:
-            for name, c in zip(self.obstacle_names, clear, strict=True):
+            for j, c in seen:
+                name = self.obstacle_names[j]
                 if c < 0.0 and (name not in touching or -c > touching[name][0]):
                     touching[name] = (-c, pos.copy())
         self._fold_contacts(touching, t, pos)
 
         # cross-track error to the planned polyline
-        ct, seg = self.cross_track(pos)
+        ct, seg = self._ct(pos)
         self._ct_sq += ct * ct
         if ct > self._ct_max:
             self._ct_max = ct
 
         # inspection points (records are touched only when the vehicle is within tolerance)
         if len(self._insp):
-            rel = self._insp_pos - pos
-            d2 = np.einsum("ij,ij->i", rel, rel)
+            rel, d2 = self._insp_rel, self._insp_d2
+            np.subtract(self._insp_pos, pos, out=rel)
+            np.einsum("ij,ij->i", rel, rel, out=d2)
             np.minimum(self._insp_min2, d2, out=self._insp_min2)
-            near = d2 <= self._tol2
-            if near.any():
+            if d2.min() <= self._tol2:  # NaN only with a NaN position: then no row is near
+                near = d2 <= self._tol2
                 for j in np.flatnonzero(near):
                     r = self._insp[j]
                     r.time_within_s += dt
@@ -443,31 +702,45 @@ class Monitor:
 
         # energy and saturation
         act = self._act
-        force = data.actuator_force[act]
-        speed = data.actuator_velocity[act]
+        if isinstance(act, slice):
+            force, speed, ctrl = self._v_force, self._v_speed, self._v_ctrl
+        else:
+            force, speed = data.actuator_force[act], data.actuator_velocity[act]
+            ctrl = data.ctrl[act]
         cur = self.current
         if self._moving_water and cur is not None:
-            xmat = data.site_xmat[self._sites].reshape(-1, 3, 3)
+            if self._site_slice is not None:
+                xmat, xpos = self._v_site_xmat, self._v_site_xpos
+            else:
+                xmat = data.site_xmat[self._sites].reshape(-1, 3, 3)
+                xpos = data.site_xpos[self._sites]
             axis = np.einsum("nij,nj->ni", xmat, self._gear_lin)
             if cur.is_uniform:
                 water = cur.velocity
                 speed = speed - axis @ water
             else:
-                water = cur.velocity_at(data.site_xpos[self._sites], data.time)
+                water = cur.velocity_at(xpos, data.time)
                 speed = speed - np.einsum("ni,ni->n", axis, water)
-        self._energy += float(np.abs(force * speed).sum()) * dt
-        self._impulse += float(np.abs(force).sum()) * dt  # sum|F| dt
+        f = force.tolist()
+        self._energy += pairwise_sum([abs(a * b) for a, b in zip(f, speed.tolist(),
+                                                                  strict=True)]) * dt
+        self._impulse += pairwise_sum(list(map(abs, f))) * dt  # sum|F| dt
         if self.thrusters is not None:
             amps = float(self.thrusters.current_for_thrust(force).sum())
             self._elec += self.thrusters.voltage * amps * dt
         self._hotel += self.hotel_load_w * dt
-        ctrl = data.ctrl[act]
-        sat = (ctrl <= self._ctrl_lo) | (ctrl >= self._ctrl_hi)
-        if sat.any():
-            self._sat_any += dt
-            self._sat += sat * dt
+        for c, (lo, hi) in zip(ctrl.tolist(), self._lo_hi, strict=True):
+            if c <= lo or c >= hi:
+                sat = (ctrl <= self._ctrl_lo) | (ctrl >= self._ctrl_hi)
+                self._sat_any += dt
+                self._sat += sat * dt
+                break
 
-        return Sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
+        # what a trajectory row of this same state records (clearance_and_cross_track):
+        # the minimum is NumPy's minimum too unless a NaN or a signed zero could differ
+        same = finite and c_min != 0.0 and math.isfinite(c_min)
+        self._last = (data, self._v_qpos.tobytes(), c_min if same else None, ct)
+        return _sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
 
     def result(self, data: mujoco.MjData | None = None) -> MonitorResult:
         """The run's conclusions so far (call after the last observation)."""
@@ -479,7 +752,7 @@ class Monitor:
             min_clearance_m=self._min_clear,
             min_clearance_time_s=self._min_clear_t,
             min_clearance_obstacle=self._min_clear_obs,
-            clearance_by_obstacle=dict(self._by_obs),
+            clearance_by_obstacle=dict(zip(self.obstacle_names, self._by, strict=True)),
             cross_track_rms_m=math.sqrt(self._ct_sq / n),
             cross_track_max_m=self._ct_max,
             inspections=list(self._insp),
