@@ -41,11 +41,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
+try:  # what np.einsum calls without ``optimize``: the same C routine, less wrapping
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - another NumPy layout
+    _einsum = np.einsum
 
 from auvcommon.current import CurrentField
 from auvcommon.path import Path
@@ -312,7 +318,9 @@ class Monitor:
         eps = 1e-6 * np.maximum(span, 1.0)
         self._ctrl_lo = np.where(limited, rng[:, 0] + eps, -np.inf)
         self._ctrl_hi = np.where(limited, rng[:, 1] - eps, np.inf)
-        self._lo_hi = list(zip(self._ctrl_lo.tolist(), self._ctrl_hi.tolist(), strict=True))
+        # the quick saturation test: above every lower and below every upper limit
+        self._lo_hi1 = (float(self._ctrl_lo.max(initial=-np.inf)),
+                        float(self._ctrl_hi.min(initial=np.inf)))
         self.current = current
         self._moving_water = current is not None and not current.is_still
         self.time_limit = time_limit
@@ -371,6 +379,7 @@ class Monitor:
             else:
                 self._always.append(j)
         self._prunable = bool(self._balls or self._planes)
+        self._all = list(range(len(self.obstacle_geoms)))
 
     # -----------------------------------------------------------------------------------
 
@@ -500,9 +509,10 @@ class Monitor:
         rho, by = PRUNE_RADIUS, self._by
         skip = {j for j, b in lb.items() if b - rho > max(by[j], 0.0)}
         self._active = [j for j in range(len(by)) if j not in skip]
-        self._floor = min((lb[j] for j in skip), default=math.inf) - rho
         self._lb = lb
         self._order = sorted(lb, key=lb.__getitem__)  # nearest bound first
+        self._skipped = [j for j in self._order if j in skip]
+        self._floor = lb[self._skipped[0]] if skip else math.inf  # the smallest skipped bound
         self._anchor = [x, y, z]
 
     def _pose_finite(self, p: list[float]) -> bool:
@@ -616,40 +626,50 @@ class Monitor:
         return bool(touching)
 
     def _observe_clearance(self, data: mujoco.MjData, p: list[float], finite: bool
-                           ) -> tuple[float, int, list[tuple[int, float]]]:
+                           ) -> tuple[float, int, list[int], list[float]]:
         """Fold the clearance of one observation into the minima (class docstring).
 
         Returns the minimum, its obstacle index (the first on ties, as ``min`` over all)
-        and the ``(obstacle, distance)`` pairs measured, in obstacle order.
+        and the obstacle indices measured for the minima (in obstacle order) with their
+        distances. A skipped obstacle nearer by its bound than that minimum is measured
+        after them, nearest bound first: it can only lower the overall minimum.
         """
         by = self._by
         pruned = finite and self._prunable
+        delta = 0.0
         if pruned:
             a = self._anchor
-            if a is None or not math.dist(p, a) <= PRUNE_RADIUS:
+            delta = math.dist(p, a) if a is not None else math.inf
+            if not delta <= PRUNE_RADIUS:
                 self._bounds_at(data, p)
+                delta = 0.0
             active = self._active
         else:
-            active = range(len(by))
-        dist = self._distance
-        seen = []
-        c_min, k = math.inf, -1
-        for j in active:
-            c = dist(data, j)
-            seen.append((j, c))
+            active = self._all
+        if self._one_hull:
+            m, h, ft, dist, cap = self.model, self.hull_geoms[0], self._fromto, \
+                mujoco.mj_geomDistance, DISTANCE_CAP
+            geoms = self.obstacle_geoms
+            vals = [dist(m, data, h, geoms[j], cap, ft) for j in active]
+        else:
+            vals = [self._distance(data, j) for j in active]
+        for j, c in zip(active, vals, strict=True):
             if c < by[j]:
                 by[j] = c
-            if k < 0 or c < c_min:
-                c_min, k = c, j
-        if pruned and not self._floor > c_min:  # a skipped obstacle might be the nearest
-            clear = self._clearance(data)
-            c_min = min(clear)
-            k = clear.index(c_min)
-            seen = list(enumerate(clear))
-            for j, c in seen:
-                if c < by[j]:
-                    by[j] = c
-        return c_min, k, seen
+        if vals:
+            c_min = min(vals)
+            k = active[vals.index(c_min)]
+        else:
+            c_min, k = math.inf, -1
+        if pruned and not self._floor - delta > c_min:
+            lb = self._lb
+            for j in self._skipped:  # nearest bound first; each bound is > 0 and > by[j]
+                if lb[j] - delta > c_min:
+                    break
+                c = self._distance(data, j)
+                if c < c_min or (c == c_min and j < k):
+                    c_min, k = c, j
+        return c_min, k, active, vals
 
     def observe(self, data: mujoco.MjData, dt: float) -> Sample:
         """Fold in the state at the end of a control interval of length ``dt`` (s)."""
@@ -666,7 +686,7 @@ class Monitor:
 
         # clearance, per obstacle and overall
         finite = self._pose_finite(p)
-        c_min, k, seen = self._observe_clearance(data, p, finite)
+        c_min, k, seen, seen_c = self._observe_clearance(data, p, finite)
         if c_min < self._min_clear:
             self._min_clear, self._min_clear_t = c_min, t
             self._min_clear_obs = self.obstacle_names[k]
@@ -674,7 +694,7 @@ class Monitor:
         # contacts: MuJoCo's contact list, and negative signed distance as a backstop
         touching = self._contacts(data)
         if c_min < 0.0:
-            for j, c in seen:
+            for j, c in zip(seen, seen_c, strict=True):
                 name = self.obstacle_names[j]
                 if c < 0.0 and (name not in touching or -c > touching[name][0]):
                     touching[name] = (-c, pos.copy())
@@ -690,15 +710,18 @@ class Monitor:
         if len(self._insp):
             rel, d2 = self._insp_rel, self._insp_d2
             np.subtract(self._insp_pos, pos, out=rel)
-            np.einsum("ij,ij->i", rel, rel, out=d2)
+            _einsum("ij,ij->i", rel, rel, out=d2)
             np.minimum(self._insp_min2, d2, out=self._insp_min2)
-            if d2.min() <= self._tol2:  # NaN only with a NaN position: then no row is near
-                near = d2 <= self._tol2
-                for j in np.flatnonzero(near):
-                    r = self._insp[j]
-                    r.time_within_s += dt
-                    if r.t_reached is None:
-                        r.t_reached = t
+            d2l = d2.tolist()
+            tol2 = self._tol2
+            # all NaN with a NaN position (then none is near), else none: min is exact
+            if min(d2l) <= tol2:
+                for j, v in enumerate(d2l):
+                    if v <= tol2:
+                        r = self._insp[j]
+                        r.time_within_s += dt
+                        if r.t_reached is None:
+                            r.t_reached = t
 
         # energy and saturation
         act = self._act
@@ -714,27 +737,29 @@ class Monitor:
             else:
                 xmat = data.site_xmat[self._sites].reshape(-1, 3, 3)
                 xpos = data.site_xpos[self._sites]
-            axis = np.einsum("nij,nj->ni", xmat, self._gear_lin)
+            axis = _einsum("nij,nj->ni", xmat, self._gear_lin)
             if cur.is_uniform:
                 water = cur.velocity
                 speed = speed - axis @ water
             else:
                 water = cur.velocity_at(xpos, data.time)
-                speed = speed - np.einsum("ni,ni->n", axis, water)
+                speed = speed - _einsum("ni,ni->n", axis, water)
+        # sum|F u| and sum|F| as NumPy sums them (pairwise_sum), on plain floats
         f = force.tolist()
-        self._energy += pairwise_sum([abs(a * b) for a, b in zip(f, speed.tolist(),
-                                                                  strict=True)]) * dt
-        self._impulse += pairwise_sum(list(map(abs, f))) * dt  # sum|F| dt
+        self._energy += pairwise_sum(list(map(abs, map(operator.mul, f, speed.tolist())))) * dt
+        self._impulse += pairwise_sum(list(map(abs, f))) * dt
         if self.thrusters is not None:
             amps = float(self.thrusters.current_for_thrust(force).sum())
             self._elec += self.thrusters.voltage * amps * dt
         self._hotel += self.hotel_load_w * dt
-        for c, (lo, hi) in zip(ctrl.tolist(), self._lo_hi, strict=True):
-            if c <= lo or c >= hi:
-                sat = (ctrl <= self._ctrl_lo) | (ctrl >= self._ctrl_hi)
+        cl = ctrl.tolist()
+        lo1, hi1 = self._lo_hi1
+        # min/max skip NaN after the first element; a NaN first fails the quick test
+        if cl and not (lo1 < min(cl) and max(cl) < hi1):
+            sat = (ctrl <= self._ctrl_lo) | (ctrl >= self._ctrl_hi)
+            if sat.any():
                 self._sat_any += dt
                 self._sat += sat * dt
-                break
 
         # what a trajectory row of this same state records (clearance_and_cross_track):
         # the minimum is NumPy's minimum too unless a NaN or a signed zero could differ

@@ -344,3 +344,142 @@ def test_contacts_between_observations_are_kept_and_merged():
     assert mon.result(d).contacts == 1 and mon.result(d).contact_events[0].t_end == 0.2
     _place(m, d, clear)
     assert not mon.observe_contacts(d, 0.3)
+
+
+# ---------------------------------------------------------------------------------------
+# the monitor's shortcuts are exact: NumPy's sums, and the pruned clearance
+
+
+def test_pairwise_sum_is_numpys_sum_bit_for_bit():
+    from auvsim.monitor import pairwise_sum
+
+    rng = np.random.default_rng(11)
+    for n in [*range(0, 40), 127, 128, 129, 300]:
+        for _ in range(20):
+            x = rng.normal(size=n) * 10.0 ** rng.integers(-8, 9, size=n)
+            assert repr(pairwise_sum(x.tolist())) == repr(float(x.sum())), n
+        zeros = np.full(n, -0.0)
+        assert repr(pairwise_sum(zeros.tolist())) == repr(float(zeros.sum())), n
+
+
+def _farm(n: int, contacts: bool = True) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
+    """A hull box among ``n`` spherical cages on a 14 m grid above a seabed plane."""
+    rng = np.random.default_rng(5)
+    side = math.ceil(math.sqrt(n))
+    centers = np.array([[14.0 * (i % side), 14.0 * (i // side), -20.0] for i in range(n)])
+    centers += rng.uniform(-2.0, 2.0, size=centers.shape)
+    radii = rng.uniform(3.0, 5.5, size=n)
+    bits = 'contype="2" conaffinity="1"' if contacts else 'contype="0" conaffinity="0"'
+    cages = "\n".join(
+        f'<geom name="cage_{i}" type="sphere" size="{r}" pos="{c[0]} {c[1]} {c[2]}" {bits}/>'
+        for i, (c, r) in enumerate(zip(centers, radii, strict=True)))
+    xml = XML.replace(
+        XML[XML.index('    <geom name="cage_1"'):XML.index("    <body")], cages + "\n")
+    return mujoco.MjModel.from_xml_string(xml), centers, radii
+
+
+def _farm_monitor(m: mujoco.MjModel, n: int) -> Monitor:
+    obstacles = {f"cage_{i}": m.geom(f"cage_{i}").id for i in range(n)}
+    obstacles["seabed"] = m.geom("seabed").id
+    return Monitor(m, vehicle_body=m.body("vehicle").id, hull_geoms=[m.geom("hull").id],
+                   obstacles=obstacles, waypoints=np.array([[0.0, 0.0, -20.0],
+                                                            [50.0, 50.0, -20.0]]),
+                   thruster_actuators=[m.actuator("thr1").id, m.actuator("thr2").id])
+
+
+def test_clearance_bounds_are_below_every_distance():
+    m, centers, radii = _farm(9)
+    d = mujoco.MjData(m)
+    mon = _farm_monitor(m, 9)
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        quat = rng.normal(size=4)
+        p = rng.uniform([-8.0, -8.0, -49.9], [40.0, 40.0, -5.0])
+        _place(m, d, p, quat / np.linalg.norm(quat))
+        mon._bounds_at(d, d.xpos[m.body("vehicle").id].tolist())
+        exact = mon._clearance(d)
+        for j, b in mon._lb.items():
+            assert b <= exact[j]
+
+
+def test_pruned_clearance_is_the_full_minimum_exactly_along_random_walks():
+    n = 16
+    m, centers, radii = _farm(n)
+    d = mujoco.MjData(m)
+    mon = _farm_monitor(m, n)
+    names = mon.obstacle_names
+    rng = np.random.default_rng(8)
+    calls = 0
+    real = mujoco.mj_geomDistance
+
+    def counted(*args):
+        nonlocal calls
+        calls += 1
+        return real(*args)
+
+    p = np.array([-4.0, -4.0, -20.0])
+    _place(m, d, p)
+    mon.start(d)
+    by = dict.fromkeys(names, math.inf)
+    best, best_obs = math.inf, ""
+    full_calls = 0
+    for step in range(1500):
+        # a wander through the farm at 0.05 m a step, with a jump now and then
+        p = p + rng.normal(size=3) * 0.05 if step % 300 else rng.uniform([-6, -6, -49.8],
+                                                                         [50, 50, -5])
+        p = p + np.array([0.03, 0.03, 0.0])
+        quat = np.array([1.0, *(rng.normal(size=3) * 0.1)])
+        _place(m, d, p, quat / np.linalg.norm(quat))
+        full = mon._clearance(d)
+        full_calls += len(full)
+        want = min(full)
+        for name, c in zip(names, full, strict=True):
+            by[name] = min(by[name], c)
+        if want < best:
+            best, best_obs = want, names[full.index(want)]
+        mujoco.mj_geomDistance = counted
+        try:
+            s = mon.observe(d, 0.04)
+            row_clear, row_ct = mon.clearance_and_cross_track(d)
+        finally:
+            mujoco.mj_geomDistance = real
+        assert s.clearance == want and s.nearest_obstacle == names[full.index(want)]
+        assert row_clear == float(np.min(full)) and row_ct == s.cross_track
+        # moved without an observation: the row measures again, pruned, exactly
+        _place(m, d, p + [0.02, -0.01, 0.0])
+        assert mon.clearance_and_cross_track(d)[0] == float(mon.clearance(d).min())
+        assert mon._min_clearance(d) == float(mon.clearance(d).min())
+    res = mon.result(d)
+    assert res.clearance_by_obstacle == by
+    assert (res.min_clearance_m, res.min_clearance_obstacle) == (best, best_obs)
+    assert calls < 0.5 * full_calls  # the bounds did skip most far cages
+
+
+def test_a_cage_skipped_by_its_bound_is_measured_again_when_the_vehicle_returns():
+    # no MuJoCo contacts at all: only the negative clearance can show the cut
+    n = 9
+    m, centers, radii = _farm(n, contacts=False)
+    d = mujoco.MjData(m)
+    mon = _farm_monitor(m, n)
+    c0, r0 = centers[0], radii[0]
+    away = c0 - np.array([r0 + 1.0, 0.0, 0.0])
+    _place(m, d, away)
+    mon.start(d)
+    t = 0.0
+
+    def fly(xs):
+        nonlocal t
+        for x in xs:
+            t += 0.04
+            d.time = t
+            _place(m, d, away + [x, 0.0, 0.0])
+            mon.observe(d, 0.04)
+
+    fly(np.linspace(0.0, -25.0, 200))  # leave cage_0 for 25 m: its bound skips it
+    assert 0 not in mon._active and mon.result(d).contacts == 0
+    fly(np.linspace(-25.0, 2.0 * r0 + 2.0, 400))  # and come back straight through it
+    res = mon.result(d)
+    assert [e.obstacle for e in res.contact_events] == ["cage_0"]
+    assert res.min_clearance_obstacle == "cage_0"
+    # the deepest point is the cage's centre, where the box's nearest face is 0.127 m off
+    assert res.max_penetration_m == pytest.approx(r0 + HALF[2], abs=0.01)
