@@ -358,24 +358,26 @@ class Monitor:
         body = self.vehicle_body
         hulls = self.hull_geoms
         self._one_hull = len(hulls) == 1
-        on_body = all(int(model.geom_bodyid[h]) == body for h in hulls)
-        rb = [float(model.geom_rbound[h]) for h in hulls]
-        # a hull geom with rbound 0 is a plane or a height field: no bounding ball
+        gt = mujoco.mjtGeom
+        solid = {int(gt.mjGEOM_SPHERE), int(gt.mjGEOM_CAPSULE), int(gt.mjGEOM_ELLIPSOID),
+                 int(gt.mjGEOM_CYLINDER), int(gt.mjGEOM_BOX)}  # inside their rbound ball
+        plane = int(gt.mjGEOM_PLANE)
+        bounded = all(int(model.geom_bodyid[h]) == body and int(model.geom_type[h]) in solid
+                      for h in hulls)
         self._r_hull = max(
-            math.hypot(*model.geom_pos[h].tolist()) + r for h, r in zip(hulls, rb, strict=True)
-        ) if on_body and min(rb) > 0.0 else math.inf
-        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
+            math.hypot(*model.geom_pos[h].tolist()) + float(model.geom_rbound[h]) for h in hulls
+        ) if bounded else math.inf
         self._balls: list[int] = []  # obstacle indices bounded by a ball
         self._planes: list[int] = []  # obstacle indices that are static planes
         self._always: list[int] = []  # obstacle indices measured at every observation
         self._radius: dict[int, float] = {}
+        self._static_pos: dict[int, list[float]] = {}  # geom_xpos once kinematics ran
         for j, g in enumerate(self.obstacle_geoms):
-            static = int(model.geom_bodyid[g]) == 0
-            if static and math.isfinite(self._r_hull) and int(model.geom_type[g]) == plane:
-                self._planes.append(j)
-            elif static and math.isfinite(self._r_hull) and float(model.geom_rbound[g]) > 0.0:
-                self._balls.append(j)
+            kind = int(model.geom_type[g])
+            if bounded and int(model.geom_bodyid[g]) == 0 and kind in (solid | {plane}):
+                (self._planes if kind == plane else self._balls).append(j)
                 self._radius[j] = float(model.geom_rbound[g])
+                self._static_pos[j] = model.geom_pos[g].tolist()
             else:
                 self._always.append(j)
         self._prunable = bool(self._balls or self._planes)
@@ -410,6 +412,7 @@ class Monitor:
     def _bind(self, data: mujoco.MjData) -> None:
         """Views into ``data`` read at every observation (its buffers never move)."""
         self._data = data
+        self._anchor = None  # the bounds are renewed on this data's kinematics
         act = self._act
         self._v_pos = data.xpos[self.vehicle_body]
         self._v_quat = data.xquat[self.vehicle_body]
@@ -490,19 +493,28 @@ class Monitor:
             return dist(m, data, self.hull_geoms[0], og, DISTANCE_CAP, ft)
         return min(dist(m, data, h, og, DISTANCE_CAP, ft) for h in self.hull_geoms)
 
-    def _bounds_at(self, data: mujoco.MjData, p: list[float]) -> None:
-        """Renew the anchor at the vehicle origin ``p``: bounds, skip list and floor."""
+    def _bounds_at(self, data: mujoco.MjData, p: list[float]) -> bool:
+        """Renew the anchor at the vehicle origin ``p``: bounds, skip list and floor.
+
+        False (and no anchor) while ``data`` has not had its kinematics computed: the
+        world's geoms are not yet where the model puts them.
+        """
         x, y, z = p
         r, slack, cap = self._r_hull, BOUND_SLACK, DISTANCE_CAP
         gx, gm = data.geom_xpos, data.geom_xmat
         lb: dict[int, float] = {}
         for j in self._balls:
-            cx, cy, cz = gx[self.obstacle_geoms[j]].tolist()
-            b = math.dist((x, y, z), (cx, cy, cz))
-            lb[j] = min(b - self._radius[j] - r - slack, cap)
+            c = gx[self.obstacle_geoms[j]].tolist()
+            if c != self._static_pos[j]:
+                self._anchor = None
+                return False
+            lb[j] = min(math.dist(p, c) - self._radius[j] - r - slack, cap)
         for j in self._planes:
             g = self.obstacle_geoms[j]
-            px, py, pz = gx[g].tolist()
+            px, py, pz = c = gx[g].tolist()
+            if c != self._static_pos[j]:
+                self._anchor = None
+                return False
             mat = gm[g].tolist()  # the plane's normal is its frame's z axis
             b = (x - px) * mat[2] + (y - py) * mat[5] + (z - pz) * mat[8]
             lb[j] = min(b - r - slack, cap)
@@ -514,6 +526,7 @@ class Monitor:
         self._skipped = [j for j in self._order if j in skip]
         self._floor = lb[self._skipped[0]] if skip else math.inf  # the smallest skipped bound
         self._anchor = [x, y, z]
+        return True
 
     def _pose_finite(self, p: list[float]) -> bool:
         """The vehicle origin ``p`` and attitude are finite (a sum overflows only far
@@ -531,8 +544,10 @@ class Monitor:
             a = self._anchor
             delta = math.dist(p, a) if a is not None else math.inf
             if not delta <= PRUNE_RADIUS:
-                self._bounds_at(data, p)
-                delta = 0.0
+                delta = 0.0 if self._bounds_at(data, p) else math.inf
+        else:
+            delta = math.inf
+        if delta <= PRUNE_RADIUS:
             best = math.inf
             for j in self._always:
                 c = self._distance(data, j)
@@ -641,11 +656,9 @@ class Monitor:
             a = self._anchor
             delta = math.dist(p, a) if a is not None else math.inf
             if not delta <= PRUNE_RADIUS:
-                self._bounds_at(data, p)
+                pruned = self._bounds_at(data, p)
                 delta = 0.0
-            active = self._active
-        else:
-            active = self._all
+        active = self._active if pruned else self._all
         if self._one_hull:
             m, h, ft, dist, cap = self.model, self.hull_geoms[0], self._fromto, \
                 mujoco.mj_geomDistance, DISTANCE_CAP

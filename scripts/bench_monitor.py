@@ -92,8 +92,10 @@ class _Twin:
     def __getattr__(self, name: str) -> object:
         return getattr(self.this, name)
 
+    clock = staticmethod(time.perf_counter)
+
     def _both(self, method: str, *args: object) -> object:
-        clock = time.perf_counter
+        clock = self.clock
         pair = [("this", self.this), ("reference", self.ref)]
         if self.calls % 2:
             pair.reverse()
@@ -126,13 +128,41 @@ class _TwinMonitor(_Twin):
         return self.this.observe_contacts(data, t)  # type: ignore[attr-defined]
 
 
+class _TimedCurve:
+    """A thruster curve whose ``current_for_thrust`` (auvsim.thrusters) is timed."""
+
+    def __init__(self, curve: object) -> None:
+        self.curve, self.spent, self.calls = curve, 0.0, 0
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.curve, name)
+
+    def current_for_thrust(self, thrust: object) -> object:
+        t0 = _Twin.clock()
+        out = self.curve.current_for_thrust(thrust)  # type: ignore[attr-defined]
+        self.spent += _Twin.clock() - t0
+        self.calls += 1
+        return out
+
+
+def _clock_cost(clock: object, n: int = 20000) -> float:
+    """Seconds one reading of ``clock`` adds to a timed interval (median of 5)."""
+    runs = []
+    for _ in range(5):
+        t0 = clock()  # type: ignore[operator]
+        for _ in range(n):
+            clock()  # type: ignore[operator]
+        runs.append((clock() - t0) / n)  # type: ignore[operator]
+    return statistics.median(runs)
+
+
 class _TwinRecorder(_Twin):
     def sample(self, data: object, ref: object, mode: int) -> None:
         self._both("sample", data, ref, mode)
 
 
-def paired(base: Path, seconds: float) -> dict:
-    """Measurement 2 of the module docstring, for every case."""
+def paired(base: Path, seconds: float, clock: str) -> dict:
+    """Measurement 2 of the module docstring, for every case (``clock`` as in :func:`child`)."""
     import mujoco
     import numpy as np
 
@@ -140,6 +170,7 @@ def paired(base: Path, seconds: float) -> dict:
     from planner.mission import plan_mission
     from planner.scenario import load_scenario
 
+    _Twin.clock = staticmethod(time.thread_time if clock == "cpu" else time.perf_counter)
     ref_mon = _load(base, "auvsim/monitor.py", "_reference_monitor")
     ref_flight = _load(base, "auvsim/flight.py", "_reference_flight")
     out = {}
@@ -148,6 +179,8 @@ def paired(base: Path, seconds: float) -> dict:
         plan = plan_mission(sc, "de-pso", 0)
         fl = flight.assemble(sc, plan, time_limit=seconds, current=current)
         mon = fl.monitor
+        curve = _TimedCurve(mon.thrusters)
+        mon.thrusters = curve  # type: ignore[assignment]
         ref = ref_mon.Monitor(
             fl.world.model, vehicle_body=mon.vehicle_body, hull_geoms=list(mon.hull_geoms),
             obstacles=dict(zip(mon.obstacle_names, mon.obstacle_geoms, strict=True)),
@@ -155,7 +188,7 @@ def paired(base: Path, seconds: float) -> dict:
             inspection_waypoints=list(fl.plan.inspection_waypoints),
             inspection_labels=fl.world.inspection_labels,
             arrival_tolerance=mon.arrival_tolerance, current=mon.current,
-            time_limit=mon.time_limit, thrusters=mon.thrusters,
+            time_limit=mon.time_limit, thrusters=curve,
             hotel_load_w=mon.hotel_load_w)
         ref.start(fl.data)
         twin = _TwinMonitor(mon, ref)
@@ -170,14 +203,14 @@ def paired(base: Path, seconds: float) -> dict:
                           for f in dataclasses.fields(this_res))
         # the shared part of the monitor stage, over the same states
         model, data = fl.world.model, mujoco.MjData(fl.world.model)
-        clock = time.perf_counter
-        t0 = clock()
+        t0 = _Twin.clock()
         for q in twin.states:
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             mujoco.mj_collision(model, data)
-        kin = (clock() - t0) / len(twin.states)
+        kin = (_Twin.clock() - t0) / len(twin.states)
         n_obs, n_chk, n_rows = twin.calls, twin.checks.calls, rows.calls
+        thr = curve.spent / curve.calls  # the same calls on both sides
         per = {
             "observe": {k: v / n_obs * 1e6 for k, v in twin.spent.items()},
             "check": {k: v / n_chk * 1e6 for k, v in twin.checks.spent.items()},
@@ -191,6 +224,11 @@ def paired(base: Path, seconds: float) -> dict:
         out[name] = {
             "updates": ups, "observations": n_obs, "rows": n_rows,
             "kinematics_collision_us": round(kin * 1e6, 2),
+            "clock_reading_us": round(_clock_cost(_Twin.clock) * 1e6, 3),
+            "thruster_current_us_per_observe": round(thr * 1e6, 2),
+            "observe_without_thruster_current_us": {
+                lab: round(twin.spent[lab] / n_obs * 1e6 - thr * 1e6, 2)
+                for lab in ("reference", "this")},
             "us_per_call": {k: {lab: round(x, 2) for lab, x in v.items()}
                             for k, v in per.items()},
             "us_per_update": {lab: {k: round(x, 2) for k, x in v.items()}
@@ -230,7 +268,8 @@ def main() -> None:
                     help="child-process flights per tree for the stage figures (0: none)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/fast-flight/monitor.json")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
-                    help="stage clock: this thread's CPU time (default) or wall time")
+                    help="the clock of both measurements: this thread's CPU time (default) "
+                         "or wall time")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
@@ -246,7 +285,7 @@ def main() -> None:
     for _ in range(a.repeat):
         for label, tree in trees.items():
             runs[label].append(_run(tree, a.seconds, a.clock))
-    pairs = paired(a.base.resolve(), a.seconds)
+    pairs = paired(a.base.resolve(), a.seconds, a.clock)
     load1 = os.getloadavg()
     cases = {}
     for name in CASES if a.repeat > 0 else ():
