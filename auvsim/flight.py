@@ -548,10 +548,8 @@ def fly(flight: Flight, *, quiet: bool = True,
                 spent["record"] += clock() - c3
             nxt = min((step // n_ctrl + 1) * n_ctrl, (step // n_rec + 1) * n_rec)
             c4 = clock()
-            for _ in range(nxt - step):  # one step at a time: no contact goes unseen
-                hydro.step(data, 1)
-                if data.ncon:
-                    monitor.observe_contacts(data, data.time - dt)
+            # every step with a contact is shown to the monitor: no contact goes unseen
+            hydro.step(data, nxt - step, monitor.observe_contacts)
             spent["physics"] += clock() - c4
             step = nxt
             if data.time - shown >= 1.0:

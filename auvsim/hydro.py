@@ -48,6 +48,8 @@ physics step; it uses plain float arithmetic (no small numpy arrays in the loop)
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 
@@ -117,6 +119,7 @@ class Hydrodynamics:
         self._act_adr = adr[0]
         self._tcols = [tuple(float(x) for x in col) for col in thruster_matrix(model).T]
         self._tlin = [col[:3] for col in self._tcols]
+        self._bound: tuple[mujoco.MjData, tuple[np.ndarray, ...]] | None = None
 
     # ------------------------------------------------------------------------------
     def water_velocity(self, z: float) -> np.ndarray:
@@ -269,20 +272,37 @@ class Hydrodynamics:
         return (data.qpos[qa : qa + 7].tolist(), data.qvel[da : da + 6].tolist(),
                 data.act[aa : aa + 8].tolist(), ext.tolist())
 
-    def step(self, data: mujoco.MjData, n: int = 1) -> None:
-        """Advance ``n`` physics steps, applying the hydrodynamic forces before each one."""
+    def _views(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+        """The slices of ``data`` that :meth:`step` reads and writes (made once per data:
+        views into MjData stay valid across steps)."""
+        bound = self._bound
+        if bound is not None and bound[0] is data:
+            return bound[1]
+        qa, da, aa = self._qa, self._da, self._act_adr
+        views = (data.qpos[qa : qa + 7], data.qvel[da : da + 6], data.act[aa : aa + 8],
+                 data.qfrc_applied[da : da + 6], data.xfrc_applied[self.body_id, :3],
+                 data.xfrc_applied[self._float, :3])
+        self._bound = (data, views)
+        return views
+
+    def step(self, data: mujoco.MjData, n: int = 1,
+             on_contact: Callable[[mujoco.MjData, float], None] | None = None) -> None:
+        """Advance ``n`` physics steps, applying the hydrodynamic forces before each one.
+
+        ``on_contact(data, t)`` is called after every step that ends with a contact
+        (``data.ncon > 0``), with ``t`` the time the step started: no contact goes unseen.
+        """
         m = self.model
-        qa, da = self._qa, self._da
-        # views into MjData stay valid across steps: slice once, read them as lists
-        qpos, qvel = data.qpos[qa : qa + 7], data.qvel[da : da + 6]
-        act, qfrc = data.act[self._act_adr : self._act_adr + 8], data.qfrc_applied[da : da + 6]
-        xb, xf = data.xfrc_applied[self.body_id, :3], data.xfrc_applied[self._float, :3]
+        qpos, qvel, act, qfrc, xb, xf = self._views(data)
         ext = (xb + xf).tolist()  # nothing else writes it during these steps
         gen = self._generalized
         mj_step = mujoco.mj_step
+        dt = m.opt.timestep
         for _ in range(n):
             qfrc[:] = gen(qpos.tolist(), qvel.tolist(), act.tolist(), ext, data)
             mj_step(m, data)
+            if on_contact is not None and data.ncon:
+                on_contact(data, data.time - dt)
 
     def __repr__(self) -> str:
         c = self.current

@@ -393,3 +393,21 @@ def test_wrong_body_is_refused() -> None:
     model = load_model("scene.xml")
     with pytest.raises(ValueError, match="is not the vehicle body"):
         Hydrodynamics(model, body_id=0)
+
+
+def test_every_step_that_ends_in_contact_is_reported_with_its_start_time() -> None:
+    """Sinking onto the seabed: ``step(n, on_contact)`` reports exactly the steps one-at-a-time
+    stepping sees in contact, at the time each began, and reaches the same state, bit for bit."""
+    _, data, hydro = _setup(net_buoyancy=-20.0, depth=9.7)
+    seen: list[tuple[float, int]] = []
+    hydro.step(data, 300, lambda d, t: seen.append((t, d.ncon)))
+    _, ref, ref_hydro = _setup(net_buoyancy=-20.0, depth=9.7)
+    expected = []
+    for _ in range(300):
+        t = ref.time
+        ref_hydro.step(ref, 1)
+        if ref.ncon:
+            expected.append((t, ref.ncon))
+    assert seen == expected
+    assert 0.5 < expected[0][0] < expected[-1][0] and len(expected) < 300  # it sank onto it
+    assert np.array_equal(data.qpos, ref.qpos) and np.array_equal(data.qvel, ref.qvel)
