@@ -72,6 +72,7 @@ from auvsim.guidance import Guidance, GuidanceMode, GuidanceOutput, GuidanceSett
 from auvsim.hydro import Hydrodynamics
 from auvsim.monitor import Monitor
 from auvsim.planfile import PlanInput, plan_input
+from auvsim.rates import DEFAULT_CONTROL_HZ, DEFAULT_RECORD_HZ, DEFAULT_TIMESTEP, Rates
 from auvsim.speed_profile import Capability, Exceeded
 from auvsim.thrusters import ThrusterCurve, t200_curve
 from auvsim.vehicle import VehicleParams, set_thrust_limits, thruster_matrix
@@ -102,48 +103,11 @@ __all__ = [
 STATUS_COMPLETED = "completed"
 STATUS_STALLED = "stalled"
 STATUS_EXCEEDS_CAPABILITY = "current_exceeds_capability"
-DEFAULT_CONTROL_HZ = 25.0  # Hz; see the module docstring for the choice
-DEFAULT_TIMESTEP = 0.01  # s
-DEFAULT_RECORD_HZ = 20.0  # Hz
 STAGES = ("physics", "monitor", "guidance", "control", "record")  # FlightLog.stage_s keys
 
 
 # ---------------------------------------------------------------------------------------
 # the pieces
-
-
-def _steps_per(rate_hz: float, dt: float, what: str) -> int:
-    if not (math.isfinite(rate_hz) and rate_hz > 0):
-        raise UserError(f"{what} must be a positive number of Hz, got {rate_hz}")
-    n = round(1.0 / (rate_hz * dt))
-    if n < 1 or abs(n * dt * rate_hz - 1.0) > 1e-6:
-        raise UserError(
-            f"{what} = {rate_hz:g} Hz is not a whole number of physics steps of {dt:g} s"
-        )
-    return n
-
-
-@dataclass(frozen=True)
-class Rates:
-    """The flight's step grid: physics ``timestep`` (s); control and recording every
-    ``control_steps`` / ``record_steps`` physics steps (``control_hz`` / ``record_hz``)."""
-
-    timestep: float
-    control_hz: float
-    record_hz: float
-    control_steps: int
-    record_steps: int
-
-    @classmethod
-    def of(cls, timestep: float, control_hz: float, record_hz: float) -> Rates:
-        """The grid for these rates; a rate that is not a whole number of steps is refused."""
-        return cls(float(timestep), float(control_hz), float(record_hz),
-                   _steps_per(control_hz, timestep, "control_hz"),
-                   _steps_per(record_hz, timestep, "record_hz"))
-
-    @property
-    def control_dt(self) -> float:
-        return self.control_steps * self.timestep
 
 
 @dataclass(eq=False)

@@ -286,7 +286,7 @@ class Hydrodynamics:
         return views
 
     def step(self, data: mujoco.MjData, n: int = 1,
-             on_contact: Callable[[mujoco.MjData, float], None] | None = None) -> None:
+             on_contact: Callable[[mujoco.MjData, float], object] | None = None) -> None:
         """Advance ``n`` physics steps, applying the hydrodynamic forces before each one.
 
         ``on_contact(data, t)`` is called after every step that ends with a contact

@@ -20,6 +20,7 @@ from auvcommon.errors import UserError
 
 # auvsim.render imports no MuJoCo and repairs an invalid MUJOCO_GL before anything does.
 from auvsim import render
+from auvsim.commands.simulate import video_backend
 
 NAME = "certify"
 VIDEO = "video.mp4"
@@ -89,18 +90,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     _check(args)
     notes: list[str] = []
-    backend = None
-    if args.video:
-        try:
-            backend = render.require_backend()  # probe before MuJoCo is imported
-        except render.NoBackendError as exc:
-            notes.append(f"video skipped: {exc}")
-    else:
-        notes.append("video skipped: --no-video")
-    if backend is None:
-        from auvsim.commands.simulate import physics_only_gl
-
-        physics_only_gl()
+    backend = video_backend(args.video, notes)
 
     from auvsim.certification import CertifySettings, run_certify
     from auvsim.report import make_report

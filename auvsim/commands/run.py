@@ -27,9 +27,9 @@ from auvsim.commands.simulate import (
     add_sim_options,
     check_mission_time,
     check_sim_options,
-    physics_only_gl,
     report,
     simulate_kwargs,
+    video_backend,
 )
 
 NAME = "run"
@@ -87,16 +87,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--workers must be at least 1")
     out = _out_dir(args, scenario.name)
     notes: list[str] = []
-    backend = None
-    if args.video:
-        try:
-            backend = render.require_backend()  # probe before MuJoCo is imported
-        except render.NoBackendError as exc:
-            notes.append(f"video skipped: {exc}")
-    else:
-        notes.append("video skipped: --no-video")
-    if backend is None:
-        physics_only_gl()
+    backend = video_backend(args.video, notes)
 
     from auvsim.plots import plot_plan_vs_flown, plot_timeseries
     from auvsim.runner import save_run, simulate

@@ -30,12 +30,11 @@ from auvcommon.io import OutputSet, is_dir
 # auvsim.render loads MuJoCo only on first use of its pipeline; its backend module (the
 # one home of MUJOCO_GL) repaired an invalid value when auvsim was imported.
 from auvsim import render
+from auvsim.rates import DEFAULT_CONTROL_HZ, DEFAULT_TIMESTEP, whole_steps
 from auvsim.render.backend import physics_only as physics_only_gl
 
 NAME = "simulate"
 EXIT_OK, EXIT_FAILED = 0, 1
-DEFAULT_CONTROL_HZ = 25.0  # = auvsim.runner.DEFAULT_CONTROL_HZ (not imported: no mujoco yet)
-DEFAULT_TIMESTEP = 0.01  # = auvsim.runner.DEFAULT_TIMESTEP
 MAX_MISSION_TIME_S = 86_400.0  # s of sim time a run may ask for (recorded at 20 Hz)
 MIN_CONTROL_HZ = 1.0
 
@@ -140,12 +139,28 @@ def check_sim_options(args: argparse.Namespace) -> None:
         raise UserError("--control-hz must be a positive number")
     if hz < MIN_CONTROL_HZ:
         raise UserError(f"--control-hz must be at least {MIN_CONTROL_HZ:g}")
-    n = round(1.0 / (hz * DEFAULT_TIMESTEP))
-    if n < 1 or abs(n * DEFAULT_TIMESTEP * hz - 1.0) > 1e-6:
+    if whole_steps(hz, DEFAULT_TIMESTEP) is None:
+        n = round(1.0 / (hz * DEFAULT_TIMESTEP))
         raise UserError(
             f"--control-hz {hz:g} is not a whole number of {DEFAULT_TIMESTEP * 1000:g} ms "
             f"physics steps (try {1.0 / (max(n, 1) * DEFAULT_TIMESTEP):g})"
         )
+
+
+def video_backend(video: bool, notes: list[str]) -> Any:
+    """The GL backend for a run's video, probed before MuJoCo is imported; None (and a note
+    on why in ``notes``) when there is no video, and MuJoCo is then set to physics only."""
+    backend = None
+    if video:
+        try:
+            backend = render.require_backend()
+        except render.NoBackendError as exc:
+            notes.append(f"video skipped: {exc}")
+    else:
+        notes.append("video skipped: --no-video")
+    if backend is None:
+        physics_only_gl()
+    return backend
 
 
 def check_mission_time(args: argparse.Namespace, plan: Any, scenario: Any) -> None:
