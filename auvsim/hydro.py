@@ -42,13 +42,18 @@ Fossen's 6-DOF model (Fossen 2011) with the velocity relative to the current:
 
 The forces go into ``data.qfrc_applied`` of the vehicle's six dofs (world-frame force at
 the CG, body-frame moment), which this module owns; push the vehicle from outside with
-``data.xfrc_applied``. :meth:`Hydrodynamics.step` writes them and calls ``mj_step``, every
-physics step; it uses plain float arithmetic (no small numpy arrays in the loop).
+``data.xfrc_applied``. :meth:`Hydrodynamics.step` advances the physics with them, every
+step. :meth:`Hydrodynamics._generalized` is the reference, in plain float arithmetic; by
+default (``compiled=True``) the same arithmetic compiled with numba
+(:mod:`auvsim.hydro_kernel`) runs inside each ``mj_step`` from MuJoCo's passive callback,
+so no Python runs between physics steps and the forces are the same bits (tested; the
+Coriolis option and unknown time-varying fields keep the Python path).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -76,6 +81,7 @@ class Hydrodynamics:
         current: CurrentField | None = None,
         *,
         coriolis: bool = False,
+        compiled: bool = True,
     ) -> None:
         names = vehicle_names(model)
         if body_id is not None and int(body_id) != names.body:
@@ -88,6 +94,9 @@ class Hydrodynamics:
         self.params = params if params is not None else VehicleParams.from_model(model)
         self.current = current if current is not None else CurrentField.still()
         self.coriolis = bool(coriolis)
+        #: forces from the compiled kernel inside mj_step (auvsim.hydro_kernel) where it
+        #: covers the case; False: the Python reference path
+        self.compiled = bool(compiled)
         self._qa = names.qpos_adr
         self._da = names.dof_adr
 
@@ -119,7 +128,7 @@ class Hydrodynamics:
         self._act_adr = adr[0]
         self._tcols = [tuple(float(x) for x in col) for col in thruster_matrix(model).T]
         self._tlin = [col[:3] for col in self._tcols]
-        self._bound: tuple[mujoco.MjData, tuple[np.ndarray, ...]] | None = None
+        self._bound: tuple[mujoco.MjData, tuple[np.ndarray, ...], Any] | None = None
 
     # ------------------------------------------------------------------------------
     def water_velocity(self, z: float) -> np.ndarray:
@@ -272,18 +281,27 @@ class Hydrodynamics:
         return (data.qpos[qa : qa + 7].tolist(), data.qvel[da : da + 6].tolist(),
                 data.act[aa : aa + 8].tolist(), ext.tolist())
 
-    def _views(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+    def _views(self, data: mujoco.MjData) -> tuple[tuple[np.ndarray, ...], Any]:
         """The slices of ``data`` that :meth:`step` reads and writes (made once per data:
-        views into MjData stay valid across steps)."""
+        views into MjData stay valid across steps) and the data's compiled binding (None
+        on the Python path)."""
         bound = self._bound
         if bound is not None and bound[0] is data:
-            return bound[1]
+            return bound[1], bound[2]
         qa, da, aa = self._qa, self._da, self._act_adr
         views = (data.qpos[qa : qa + 7], data.qvel[da : da + 6], data.act[aa : aa + 8],
                  data.qfrc_applied[da : da + 6], data.xfrc_applied[self.body_id, :3],
                  data.xfrc_applied[self._float, :3])
-        self._bound = (data, views)
-        return views
+        binding = None
+        if self.compiled:
+            from auvsim import hydro_kernel
+
+            params = hydro_kernel.pack(self) if hydro_kernel.AVAILABLE else None
+            if params is not None:
+                binding = hydro_kernel.Binding(data, params, qa, da, aa, self.body_id,
+                                               self._float)
+        self._bound = (data, views, binding)
+        return views, binding
 
     def step(self, data: mujoco.MjData, n: int = 1,
              on_contact: Callable[[mujoco.MjData, float], object] | None = None) -> None:
@@ -291,13 +309,23 @@ class Hydrodynamics:
 
         ``on_contact(data, t)`` is called after every step that ends with a contact
         (``data.ncon > 0``), with ``t`` the time the step started: no contact goes unseen.
+        With :attr:`compiled` the forces come from :mod:`auvsim.hydro_kernel` inside each
+        ``mj_step`` (the same bits), else from :meth:`_generalized` before it.
         """
         m = self.model
-        qpos, qvel, act, qfrc, xb, xf = self._views(data)
-        ext = (xb + xf).tolist()  # nothing else writes it during these steps
-        gen = self._generalized
+        (qpos, qvel, act, qfrc, xb, xf), binding = self._views(data)
         mj_step = mujoco.mj_step
         dt = m.opt.timestep
+        if binding is not None:
+            arm = binding.arm
+            for _ in range(n):
+                arm(data.time)
+                mj_step(m, data)
+                if on_contact is not None and data.ncon:
+                    on_contact(data, data.time - dt)
+            return
+        ext = (xb + xf).tolist()  # nothing else writes it during these steps
+        gen = self._generalized
         for _ in range(n):
             qfrc[:] = gen(qpos.tolist(), qvel.tolist(), act.tolist(), ext, data)
             mj_step(m, data)
