@@ -316,7 +316,7 @@ class Hydrodynamics:
         (qpos, qvel, act, qfrc, xb, xf), binding = self._views(data)
         mj_step = mujoco.mj_step
         dt = m.opt.timestep
-        if binding is not None:
+        if binding is not None and binding.active():
             arm = binding.arm
             for _ in range(n):
                 arm(data.time)

@@ -19,7 +19,8 @@ address is never mistaken for it.
 Supported currents: steady fields of every profile (uniform, power-law, table) and the
 envelope's :class:`auvsim.disturbances.TurbulentCurrent`; the Coriolis terms (off by
 default) and any other time-varying field stay with the Python path. Without numba
-(:data:`AVAILABLE` false) everything runs the Python path.
+(:data:`AVAILABLE` false), or when other code has replaced MuJoCo's passive callback
+(:func:`active` false), everything runs the Python path.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ try:  # numba is a dependency; the Python path stays the reference without it
 except ImportError:  # pragma: no cover - numba is installed with the project
     AVAILABLE = False
 
-__all__ = ["AVAILABLE", "Binding", "forces", "pack"]
+__all__ = ["AVAILABLE", "Binding", "active", "forces", "pack"]
 
 # parameter vector layout (float64): fixed part, then the table and the turbulence rows
 _DL, _DQ, _COB, _BUOY, _HALF_H, _SURF, _NETW, _K, _TCOLS = 0, 6, 12, 15, 16, 17, 18, 19, 22
@@ -310,6 +311,11 @@ def _install() -> None:
             mujoco.set_mjcb_passive(_CALLBACK.ctypes)
 
 
+def active() -> bool:
+    """Whether MuJoCo's passive callback is this module's (someone may have replaced it)."""
+    return _CALLBACK is not None and mujoco.get_mjcb_passive() is _CALLBACK.ctypes
+
+
 def _release(slot: int, address: int) -> None:
     with _LOCK:
         if _REG[slot, _R_DATA] == address:
@@ -351,6 +357,11 @@ class Binding:
         self._armed = _REG[slot, _R_ARMED : _R_ARMED + 1]
         self._time = _TIME[slot : slot + 1]
         weakref.finalize(data, _release, slot, address)
+
+    @staticmethod
+    def active() -> bool:
+        """:func:`active`: the callback is installed and still MuJoCo's."""
+        return active()
 
     def arm(self, t: float) -> None:
         """Apply the forces in the next physics step of the data, which starts at ``t``."""

@@ -113,3 +113,22 @@ def test_a_freed_data_is_forgotten() -> None:
     fresh = mujoco.MjData(model)
     mujoco.mj_step(model, fresh)
     assert not np.any(fresh.qfrc_applied)
+
+
+def test_a_replaced_passive_callback_falls_back_to_the_python_path() -> None:
+    """Other code may install its own passive callback: the forces still apply (Python)."""
+    _, data, hydro = _hydro(CURRENTS["uniform"])
+    _, ref, ref_hydro = _hydro(CURRENTS["uniform"], compiled=False)
+    for d in (data, ref):
+        d.qpos[2] = -3.0
+    hydro.step(data, 5)
+    own = mujoco.get_mjcb_passive()
+    mujoco.set_mjcb_passive(None)
+    try:
+        assert not hk.active()
+        hydro.step(data, 5)
+    finally:
+        mujoco.set_mjcb_passive(own)
+    assert hk.active()
+    ref_hydro.step(ref, 10)
+    assert np.array_equal(data.qpos, ref.qpos) and np.array_equal(data.qvel, ref.qvel)

@@ -36,19 +36,25 @@ def group_a_plan(ctx: BenchContext) -> Any:
 
 
 def bare_steps_per_s(model: Any, steps: int, repeats: int = BARE_REPEATS) -> float:
-    """Median over ``repeats`` of the steps/s of ``mj_step`` from the start keyframe."""
+    """Median over ``repeats`` of the steps/s of ``mj_step`` from the start keyframe, with
+    no passive callback installed (the compiled hydrodynamics' is put back after)."""
     import mujoco
 
     data = mujoco.MjData(model)
     rates = []
-    for _ in range(repeats):
-        mujoco.mj_resetDataKeyframe(model, data, 0)
-        data.ctrl[:] = 0.0
-        mujoco.mj_forward(model, data)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            mujoco.mj_step(model, data)
-        rates.append(steps / (time.perf_counter() - t0))
+    callback = mujoco.get_mjcb_passive()
+    mujoco.set_mjcb_passive(None)
+    try:
+        for _ in range(repeats):
+            mujoco.mj_resetDataKeyframe(model, data, 0)
+            data.ctrl[:] = 0.0
+            mujoco.mj_forward(model, data)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                mujoco.mj_step(model, data)
+            rates.append(steps / (time.perf_counter() - t0))
+    finally:
+        mujoco.set_mjcb_passive(callback)
     return median(rates)
 
 
@@ -70,6 +76,9 @@ def run(ctx: BenchContext) -> SuiteResult:
                                   timestep=record.physics_timestep_s)
     steps = int(min(record.sim_steps, BARE_STEPS_MAX if not ctx.quick else 5000))
     bare = bare_steps_per_s(world.model, max(steps, 1000))
+    from auvsim import hydro_kernel
+
+    compiled = hydro_kernel.active()  # the flight's forces came from the compiled kernel
     spent = dict(record.loop_time_s)
     physics = spent.get("physics", float("nan"))
     rtf = record.mission_time_s / record.wall_time_s
@@ -94,7 +103,8 @@ def run(ctx: BenchContext) -> SuiteResult:
               100.0 * record.sim_steps / bare / record.wall_time_s,
               1e6 * record.sim_steps / bare / updates)
     share.notes.append(
-        f"Physics alone inside the loop (hydrodynamics + mj_step): "
+        f"Physics alone inside the loop (hydrodynamics + mj_step; hydrodynamics compiled "
+        f"inside mj_step: {compiled}): "
         f"{record.sim_steps / physics:.0f} steps/s; timestep {record.physics_timestep_s} s, "
         f"control {record.control_hz:g} Hz." if physics == physics and physics > 0 else
         "The runner reported no physics time.")
@@ -107,5 +117,6 @@ def run(ctx: BenchContext) -> SuiteResult:
             "us_per_control_update": {k: 1e6 * v / updates for k, v in spent.items()},
             "bare_us_per_control_update": 1e6 * record.sim_steps / bare / updates,
             "physics_timestep_s": record.physics_timestep_s,
+            "compiled_hydrodynamics": compiled,
             "control_hz": record.control_hz, "bare_steps": max(steps, 1000)}
     return SuiteResult(NAME, tables=[t, share], data=data)
