@@ -17,12 +17,18 @@ import shutil
 import stat
 import tempfile
 from collections.abc import Callable
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from auvcommon.errors import UserError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: outputs are not locked
+    fcntl = None  # type: ignore[assignment]
 
 
 def atomic_write(path: str | os.PathLike[str], writer: Callable[[Path], object]) -> Path:
@@ -178,6 +184,7 @@ def safe_name(name: str, *, fallback: str = "unnamed") -> str:
 # a command's outputs: all of them or none
 
 STAGE_PREFIX = ".auvsim-stage-"
+LOCK_PREFIX = ".auvsim-lock-"  # + the target's name: held while a command writes it
 
 
 class OutputSet:
@@ -192,6 +199,11 @@ class OutputSet:
     again if a rename fails. Leaving it by an exception, a signal included, removes the
     staging folders and any folder :meth:`stage` created; targets are left as they were.
     An ``OSError`` raised inside the block becomes a one-line :class:`UserError`.
+
+    Each staged target is locked (``flock`` on a hidden ``.auvsim-lock-<name>`` beside
+    it, removed again on leaving) until the set is left: a second command staging the
+    same target meanwhile gets a one-line :class:`UserError` naming the first one's
+    process, so two runs into one folder can never mix their files.
     """
 
     def __init__(self) -> None:
@@ -199,6 +211,7 @@ class OutputSet:
         self._removed: list[Path] = []
         self._stages: dict[Path, Path] = {}  # folder -> its staging folder
         self._made: list[Path] = []  # folders created here, outermost first
+        self._locks: list[tuple[Path, int]] = []  # lock file, its descriptor
 
     def __enter__(self) -> OutputSet:
         return self
@@ -215,6 +228,7 @@ class OutputSet:
                 raise UserError(f"{where} is a directory; give a file name")
             folder = key.parent
             self._make_folder(folder)
+            self._lock(key, where)
             stage = self._stages.get(folder)
             if stage is None:
                 stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=folder))
@@ -240,6 +254,39 @@ class OutputSet:
     def remove(self, target: str | os.PathLike[str]) -> None:
         """Delete ``target`` (if there) when the set is committed: a stale earlier output."""
         self._removed.append(_absolute(Path(target)))
+
+    def _lock(self, target: Path, where: str) -> None:
+        """Hold the lock of ``target`` until the set is left (see the class docstring)."""
+        if fcntl is None:  # pragma: no cover - not POSIX
+            return
+        path = target.parent / f"{LOCK_PREFIX}{target.name}"
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 32).decode("ascii", "replace").strip()
+                os.close(fd)
+                by = f" (process {holder})" if holder.isdigit() else ""
+                raise UserError(f"{where} is being written by another auvsim command{by}; "
+                                f"wait for it to finish or write elsewhere") from None
+            try:  # its last holder may have removed it between our open and flock
+                same = os.fstat(fd).st_ino == os.stat(path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        self._locks.append((path, fd))
+
+    def _unlock(self) -> None:
+        for path, fd in reversed(self._locks):
+            with suppress(OSError):
+                path.unlink()  # still held: a waiting opener sees it gone and retries
+            os.close(fd)
+        self._locks.clear()
 
     def _make_folder(self, folder: Path) -> None:
         missing = []
@@ -294,6 +341,7 @@ class OutputSet:
         self._made.clear()  # the folders now hold the outputs
 
     def _discard(self) -> None:
+        self._unlock()
         for stage in self._stages.values():
             shutil.rmtree(stage, ignore_errors=True)
         self._stages.clear()
@@ -318,7 +366,7 @@ class OutputSet:
         return "the outputs"
 
     def __del__(self) -> None:  # pragma: no cover - a set never entered as a context
-        if self._stages:
+        if self._stages or self._locks:
             self._discard()
 
 

@@ -140,6 +140,44 @@ def test_output_set_commits_all_files_or_none(tmp_path: Path) -> None:
     assert _tree(tmp_path) == ["keep", "run", "run/run.json", "run/trajectory.npz"]
 
 
+def test_a_second_command_into_the_same_outputs_is_refused_while_the_first_writes(
+        tmp_path: Path) -> None:
+    """Two runs into one folder would mix their files: the second is refused, naming the
+    first's process; another file of the folder is free; all is free again after."""
+    out = tmp_path / "run"
+    with OutputSet() as first:
+        first.stage(out / "run.json").write_text("first")
+        with pytest.raises(UserError, match=rf"'.*run\.json' is being written by another "
+                                            rf"auvsim command \(process {os.getpid()}\)"), \
+                OutputSet() as second:
+            second.stage(out / "plan.json")  # a different file: no conflict
+            second.stage(out / "run.json")
+        assert not (out / "plan.json").exists()  # the refused set wrote nothing
+    assert _tree(tmp_path) == ["run", "run/run.json"]  # no lock file left behind
+    with OutputSet() as third:
+        third.stage(out / "run.json").write_text("third")
+    assert (out / "run.json").read_text() == "third"
+    assert _tree(tmp_path) == ["run", "run/run.json"]
+
+
+def test_simulate_into_outputs_being_written_exits_2_with_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"waypoints": [[31.0, 12.0, -20.0], [31.0, 38.0, -20.0]],
+                                "inspection_waypoints": []}))
+    out = tmp_path / "run.json"
+    with OutputSet() as other:
+        staged = other.stage(out)
+        code = main(["simulate", "group-a", "--plan", str(plan), "--out", str(out),
+                     "--time-limit", "1", "--quiet"])
+        assert not out.exists() and not (tmp_path / "trajectory.npz").exists()
+        staged.write_text("{}")  # the other command's own output
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is being written by another auvsim command" in err[0]
+    assert out.read_text() == "{}"
+
+
 def test_output_set_removes_folders_it_made_and_turns_oserror_into_one_line(
         tmp_path: Path) -> None:
     target = tmp_path / "a" / "b" / "plan.json"
