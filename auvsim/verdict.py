@@ -7,7 +7,9 @@ functions, so a mission that fails in CI fails on the page for the same reason.
 A single flight (run.json, DESIGN.md §5) passes when it made zero contacts, completed the
 mission (every inspection point reached) and kept a hull clearance of at least
 ``min_clearance_m`` (default :data:`auvsim.envelope.stats.DEFAULT_MIN_CLEARANCE_M`, the
-envelope's default criterion of DESIGN.md §10, re-exported here). An envelope
+envelope's default criterion of DESIGN.md §10, re-exported here) and, where run.json has
+the battery's figures, left the battery's reserve unused (as ``simulate``'s exit code
+does). An envelope
 (envelope.json, §10) passes on its own
 ``summary.passed``: the Wilson interval's upper end of P(contact) at most
 ``max_contact_probability`` and the 1st percentile of the runs' minimum clearance at least
@@ -51,7 +53,8 @@ class Criterion:
 
 def run_criteria(run: Mapping[str, Any], min_clearance_m: float = DEFAULT_MIN_CLEARANCE_M
                  ) -> list[Criterion]:
-    """The three criteria of one flight, from a run.json document."""
+    """The criteria of one flight, from a run.json document: contacts, completion,
+    clearance, and the battery's reserve where run.json has a battery."""
     contacts = int(run["contacts"])
     events = list(run.get("contact_events") or [])
     where = ", ".join(f"{e.get('obstacle', '?')} at t = {float(e.get('time', 0.0)):.1f} s"
@@ -73,12 +76,22 @@ def run_criteria(run: Mapping[str, Any], min_clearance_m: float = DEFAULT_MIN_CL
         c_text = f"{float(clearance):.3f} m to {obstacle}" + (
             "" if at is None else f" at t = {float(at):.1f} s")
         c_ok = float(clearance) >= min_clearance_m
-    return [
+    rows = [
         Criterion("contacts", "0", measured, contacts == 0),
         Criterion("mission completed", f"all {total} inspection points, status completed",
                   done, completed),
         Criterion("minimum hull clearance", f">= {min_clearance_m:g} m", c_text, c_ok),
     ]
+    battery_wh = float(run.get("battery_wh") or 0.0)
+    if battery_wh > 0:  # a run.json with the battery (issue 15); older ones have none
+        reserve = float(run.get("battery_reserve", 0.0))
+        used = float(run.get("battery_fraction_used", 0.0))
+        rows.append(Criterion(
+            "battery", f"<= {100 * (1 - reserve):.0f} % of the {battery_wh:.0f} Wh battery "
+                       f"(reserve {100 * reserve:.0f} %)",
+            f"{float(run.get('electrical_energy_wh', 0.0)):.1f} Wh, {100 * used:.1f} %",
+            not bool(run.get("battery_below_reserve", False))))
+    return rows
 
 
 def envelope_criteria(envelope: Mapping[str, Any]) -> list[Criterion]:
