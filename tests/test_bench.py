@@ -156,6 +156,12 @@ def test_envelope_figures(quick) -> None:
     assert env["projected_200_run_wall_s_2_workers"] == pytest.approx(
         200 / env["envelope_runs_per_s_2_workers"])
     assert w2["real_time_factor"] == pytest.approx(w2["mission_s"] / w2["runs_s"])
+    # the batch figures: the 2-worker runs' physics steps per core over bare mj_step
+    assert env["batch_steps_per_s_per_core_2_workers"] == pytest.approx(
+        w2["mission_s"] / 0.01 / w2["runs_s"] / 2)
+    assert env["batch_over_bare_per_core_2_workers"] == pytest.approx(
+        env["batch_steps_per_s_per_core_2_workers"] / env["bare_steps_per_s"])
+    assert env["batch_real_time_factor_2_workers"] == w2["real_time_factor"]
 
 
 def test_reference_leg_around_one_sphere_meets_the_exact_detour() -> None:

@@ -14,6 +14,11 @@ first 10 s of each run.
 
 The full 200-run envelope with its results and the current polar is measured by
 ``scripts/bench_envelope.py`` (docs/results/envelope/).
+
+The issue-11 batch figures are these runs seen as a batch of flights of one mission:
+``batch_over_bare_per_core_2_workers`` (physics steps per second per core on 2 workers
+over bare ``mj_step`` of the same model, no callback) and
+``batch_real_time_factor_2_workers``.
 """
 
 from __future__ import annotations
@@ -72,6 +77,15 @@ def run(ctx: BenchContext) -> SuiteResult:
                                                 "min_clearance_m", "mission_time_s")}
                             for r in doc["runs"]],
             }
+    # the envelope's many flights of one mission, per core, against bare mj_step of the
+    # same compiled model (the issue's batch figures: the runs are this batch)
+    from auvsim.bench.sim import bare_steps_per_s
+    from auvsim.world import build_world
+
+    world = build_world(scenario, waypoints=pin.waypoints, timestep=0.01)
+    bare = bare_steps_per_s(world.model, 20_000)
+    steps_per_core = rows[2]["mission_s"] / float(world.model.opt.timestep) \
+        / rows[2]["runs_s"] / rows[2]["workers"]
     same = rows[1]["records"] == rows[2]["records"]
     r1, r2 = rows[1]["runs_per_s"], rows[2]["runs_per_s"]
     eff = r2 / (2.0 * r1)
@@ -90,6 +104,9 @@ def run(ctx: BenchContext) -> SuiteResult:
                    f"(plus the cluster start).")
     t.notes.append("The same runs on 1 and 2 workers gave "
                    + ("identical records." if same else "DIFFERENT records (a bug)."))
+    t.notes.append(f"As a batch of flights of one mission: {steps_per_core:.0f} physics steps/s "
+                   f"per core on 2 workers against {bare:.0f} of bare mj_step on the same "
+                   f"model: {steps_per_core / bare:.4f} of bare per core.")
     if ctx.quick:
         t.notes.append(f"--quick: each run flies the first {QUICK_TIME_LIMIT:g} s only.")
     data = {"scenario": "group-a", "runs": runs, "time_limit_s": limit,
@@ -98,5 +115,9 @@ def run(ctx: BenchContext) -> SuiteResult:
             "envelope_scaling_efficiency": eff,
             "envelope_real_time_factor_2_workers": rows[2]["real_time_factor"],
             "projected_200_run_wall_s_2_workers": projected,
-            "identical_on_1_and_2_workers": same}
+            "identical_on_1_and_2_workers": same,
+            "bare_steps_per_s": bare,
+            "batch_steps_per_s_per_core_2_workers": steps_per_core,
+            "batch_over_bare_per_core_2_workers": steps_per_core / bare,
+            "batch_real_time_factor_2_workers": rows[2]["real_time_factor"]}
     return SuiteResult(NAME, tables=[t], data=data)
