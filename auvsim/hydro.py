@@ -52,6 +52,8 @@ Coriolis option and unknown time-varying fields keep the Python path).
 
 from __future__ import annotations
 
+import functools
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -62,6 +64,19 @@ from auvcommon.current import CurrentField
 from auvsim.vehicle import VehicleParams, armature_for, thruster_matrix, vehicle_names
 
 __all__ = ["Hydrodynamics"]
+
+
+@functools.lru_cache(maxsize=1)
+def _kernel_module() -> Any:
+    """:mod:`auvsim.hydro_kernel` when numba compiled it here, else None (the Python path,
+    the same bits, with one warning saying why)."""
+    try:
+        from auvsim import hydro_kernel
+    except Exception as exc:  # a numba that cannot compile here: run the reference path
+        warnings.warn(f"compiled hydrodynamics unavailable ({exc}); using the Python path",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return hydro_kernel if hydro_kernel.AVAILABLE else None
 
 
 class Hydrodynamics:
@@ -294,9 +309,8 @@ class Hydrodynamics:
                  data.xfrc_applied[self._float, :3])
         binding = None
         if self.compiled:
-            from auvsim import hydro_kernel
-
-            params = hydro_kernel.pack(self) if hydro_kernel.AVAILABLE else None
+            hydro_kernel = _kernel_module()
+            params = hydro_kernel.pack(self) if hydro_kernel is not None else None
             if params is not None:
                 binding = hydro_kernel.Binding(data, params, qa, da, aa, self.body_id,
                                                self._float)
