@@ -21,7 +21,9 @@ across runs; the paired figures see the same load on both sides.
 
 ``--base`` is a checkout of the reference commit (e.g. ``git archive 4796b3f | tar -x``).
 The cases: group-a in its own current, and group-b in a 0.3 m/s current (the moving-water
-energy path), both planned with ``de-pso`` seed 0.
+energy path), and the scale bench's generated 50-cage farm (many obstacles: where the
+pruned clearance pays), all planned with ``de-pso`` seed 0; each is flown 2 s first to
+warm up (a JIT-compiled physics kernel compiles there, not in the figures).
 """
 
 from __future__ import annotations
@@ -39,7 +41,19 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = {"group-a": ("group-a", None), "group-b-current": ("group-b", (0.3, 0.1, 0.0))}
+CASES = {"group-a": ("group-a", None), "group-b-current": ("group-b", (0.3, 0.1, 0.0)),
+         "farm-50": ("farm-50", None)}
+
+
+def _scenario(name: str):  # noqa: ANN202 - a planner Scenario
+    """A built-in scenario, or ``farm-N``: the scale bench's generated farm of N cages."""
+    if name.startswith("farm-"):
+        from auvsim.bench.scale import farm
+
+        return farm(int(name.split("-")[1]), 0)
+    from planner.scenario import load_scenario
+
+    return load_scenario(name)
 
 
 def child(seconds: float, clock: str) -> None:
@@ -54,12 +68,15 @@ def child(seconds: float, clock: str) -> None:
     import auvsim
     from auvsim import flight
     from planner.mission import plan_mission
-    from planner.scenario import load_scenario
 
     out: dict[str, object] = {"auvsim": str(Path(auvsim.__file__).resolve().parent)}
+    plans = {}
     for name, (scenario, current) in CASES.items():
-        sc = load_scenario(scenario)
-        plan = plan_mission(sc, "de-pso", 0)
+        sc = _scenario(scenario)
+        plans[name] = (sc, plan_mission(sc, "de-pso", 0), current)
+        # a 2 s warm-up flight: any compilation (a JIT physics kernel) happens outside
+        flight.fly(flight.assemble(sc, plans[name][1], time_limit=2.0, current=current))
+    for name, (sc, plan, current) in plans.items():
         fl = flight.assemble(sc, plan, time_limit=seconds, current=current)
         log = flight.fly(fl)
         out[name] = {
@@ -168,15 +185,15 @@ def paired(base: Path, seconds: float, clock: str) -> dict:
 
     from auvsim import flight
     from planner.mission import plan_mission
-    from planner.scenario import load_scenario
 
     _Twin.clock = staticmethod(time.thread_time if clock == "cpu" else time.perf_counter)
     ref_mon = _load(base, "auvsim/monitor.py", "_reference_monitor")
     ref_flight = _load(base, "auvsim/flight.py", "_reference_flight")
     out = {}
     for name, (scenario, current) in CASES.items():
-        sc = load_scenario(scenario)
+        sc = _scenario(scenario)
         plan = plan_mission(sc, "de-pso", 0)
+        flight.fly(flight.assemble(sc, plan, time_limit=2.0, current=current))  # warm-up
         fl = flight.assemble(sc, plan, time_limit=seconds, current=current)
         mon = fl.monitor
         curve = _TimedCurve(mon.thrusters)
@@ -240,6 +257,26 @@ def paired(base: Path, seconds: float, clock: str) -> dict:
             "rows_bit_identical": same_rows,
             "monitor_result_identical": same_result,
         }
+        # mj_geomDistance calls per update: the reference measures every obstacle at every
+        # observation and row; this tree's counted in a second, untimed flight
+        real = mujoco.mj_geomDistance
+        count = [0]
+
+        def counted(*args: object, real: object = real, count: list = count) -> float:
+            count[0] += 1
+            return real(*args)  # type: ignore[operator]
+
+        fl2 = flight.assemble(sc, plan, time_limit=seconds, current=current)
+        mujoco.mj_geomDistance = counted
+        try:
+            log2 = flight.fly(fl2)
+        finally:
+            mujoco.mj_geomDistance = real
+        n_obst = len(mon.obstacle_geoms)
+        out[name]["obstacles"] = n_obst
+        out[name]["geom_distance_calls_per_update"] = {
+            "reference": round((n_obs + n_rows) * n_obst / ups, 2),
+            "this": round(count[0] / log2.updates, 2)}
         print(f"{name:16s} paired  " + json.dumps(out[name]["us_per_update"]) + " ratio "
               + json.dumps(out[name]["this_over_reference"]) + f" identical rows {same_rows}"
               f" result {same_result}")
