@@ -12,7 +12,10 @@ trust the guidance or the controller, so it can catch their mistakes:
   with the same obstacle in observations less than ``merge_gap_s`` apart is one
   :class:`ContactEvent` (time, deepest contact point, obstacle, maximum penetration).
 - **Clearance**: exact signed distance from every hull geom to every obstacle geom with
-  ``mujoco.mj_geomDistance`` (about 0.3 µs a pair here), per obstacle and overall.
+  ``mujoco.mj_geomDistance`` (about 0.3 µs a pair here), per obstacle and overall. An
+  obstacle is left out of an observation only where a bounding-ball lower bound proves
+  its distance could change neither of the two minima nor the contact backstop (see
+  :class:`Monitor`); the minima are the same, bit for bit.
 - **Cross-track error**: exact distance from the vehicle origin to the planned polyline
   (nearest point over all segments, :class:`auvcommon.path.NearestCache`); RMS and
   maximum over all observations.
@@ -261,10 +264,18 @@ class Monitor:
       in x. At an anchor x0 the bounds b_j are taken once (less ``BOUND_SLACK``); within
       ``PRUNE_RADIUS`` ρ of x0, d_j ≥ b_j - ρ;
     - an observation skips obstacle j only while b_j - ρ > max(its minimum so far, 0)
-      (so its per-obstacle minimum and the negative-distance backstop cannot change)
-      and the smallest such bound exceeds this observation's minimum over the others
-      (so the overall minimum and its obstacle are the same); otherwise it measures
-      every obstacle. A non-finite vehicle pose measures every obstacle.
+      (so its per-obstacle minimum and the negative-distance backstop cannot change);
+      a skipped obstacle whose bound b_j - |x - x0| does not exceed the minimum over
+      the measured ones is measured too (nearest bound first), so the overall minimum
+      and its obstacle (the first on ties) are those of all obstacles. A non-finite
+      vehicle pose, or data whose kinematics have not run, measures every obstacle;
+    - a trajectory row needs only the overall minimum: it measures the obstacles in
+      the order of their bounds and stops at the first bound above the minimum so far
+      (:meth:`clearance_and_cross_track`; at the state of the last observation it is
+      that observation's value).
+
+    The obstacles with a bound are primitive solids and planes on the world body (the
+    model is not edited during a run); the others are measured at every observation.
     """
 
     def __init__(
