@@ -542,6 +542,86 @@ def test_a_frame_does_not_depend_on_the_frames_rendered_before_it(run_dir: Path)
         first.close()
 
 
+_CULL_XML = """
+<mujoco>
+  <visual><global offwidth="64" offheight="48"/></visual>
+  <worldbody>
+    <light pos="0 0 3"/>
+    <camera name="cam" pos="0 0 0" fovy="60"/>
+    <geom name="seen" type="sphere" size="0.2" pos="0 0 -5"/>
+    <geom name="beyond" type="sphere" size="0.2" pos="{beyond} 0 -5"/>
+    <geom name="within" type="sphere" size="0.2" pos="{within} 0 -5"/>
+    <geom name="behind" type="box" size="0.1 0.1 0.1" pos="0 0 0.5"/>
+    <geom name="floor" type="plane" size="1 1 0.1" pos="0 0 40"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+@needs_gl
+def test_a_geom_is_culled_exactly_when_its_bounding_sphere_is_out_of_view() -> None:
+    """Camera at the origin looking along -z, fovy 60 deg, 64 x 48 pixels: the view's
+    right face, widened by CULL_MARGIN_PX, has the normal (f, 0, 32 + margin) with
+    f = 24 / tan 30 deg. A sphere (r = 0.2) whose centre lies r + 0.05 beyond that face is
+    drawn as mjGEOM_NONE, one at r - 0.05 is not, nor the sphere in view; a box wholly
+    behind the camera is culled, a plane (unbounded) never; the picture is the same bytes
+    with culling off."""
+    import mujoco
+
+    from auvsim.render.scene import CULL_MARGIN_PX
+
+    f, side = 24.0 / math.tan(math.radians(30.0)), 32.0 + CULL_MARGIN_PX
+    norm = math.hypot(f, side)
+
+    def x_at(d: float) -> float:  # centre (x, 0, -5) at signed distance d from the face
+        return (d * norm + 5.0 * side) / f
+
+    model = mujoco.MjModel.from_xml_string(
+        _CULL_XML.format(beyond=x_at(0.25), within=x_at(0.15)))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "cam")
+    with render.SceneRenderer(model, 64, 48) as culled, \
+            render.SceneRenderer(model, 64, 48, cull=False) as full:
+        img = culled.render(data, cam)
+        scn = culled._views[cam].scene
+        drawn = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, scn.geoms[i].objid):
+                 scn.geoms[i].type != mujoco.mjtGeom.mjGEOM_NONE for i in range(scn.ngeom)}
+        assert drawn == {"seen": True, "beyond": False, "within": True, "behind": False,
+                         "floor": True}
+        assert img.std() > 0  # the sphere in view is drawn
+        assert np.array_equal(img, full.render(data, cam))
+
+
+@needs_gl
+def test_culling_changes_no_frame_and_no_segmentation(run_dir: Path) -> None:
+    """Frames and segmentations of both composite cameras are the same bytes with the
+    out-of-view model geoms culled and with every geom drawn, and some were culled."""
+    import mujoco
+
+    rec = render.load_run(run_dir)
+    frames = render.RunFrames(rec, view="composite", size=(96, 72))
+    none = mujoco.mjtGeom.mjGEOM_NONE
+    culled = 0
+    try:
+        for k in range(4):
+            tk = float(rec.t[len(rec.t) * k // 4])
+            frames.renderer.cull = True
+            img = frames.frame(tk)
+            culled += sum(v.scene.geoms[i].type == none
+                          for v in frames.renderer._views.values() for i in range(v.base))
+            segs = [frames.segment(cam, tk) for cam in ("chase", "inspection")]
+            frames.renderer.cull = False
+            assert np.array_equal(frames.frame(tk), img)
+            for cam, seg in zip(("chase", "inspection"), segs, strict=True):
+                again = frames.segment(cam, tk)
+                assert np.array_equal(again.objtype, seg.objtype)
+                assert np.array_equal(again.objid, seg.objid)
+    finally:
+        frames.close()
+    assert culled > 0
+
+
 # ---------------------------------------------------------------------------------------
 # rendering never changes the physics
 

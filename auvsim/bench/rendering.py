@@ -7,12 +7,15 @@ and at the same size:
 * ``pipeline, end to end``: :func:`auvsim.render.render_run` to an H.264 MP4 (world
   build, replay, scene decorations, overlays, encoding): frames / its wall time;
 * ``pipeline, frames``: ``RunFrames.frame`` alone (no encoding);
+* ``pipeline, every geom drawn``: the same with the renderer's culling of model geoms out
+  of view turned off (``SceneRenderer.cull``; the frames are the same bytes), so the run
+  shows what the culling gives;
 * ``bare Renderer``: ``mujoco.Renderer(model, h, w)``; per frame the recorded qpos,
   ``mj_kinematics`` + ``mj_camlight``, ``update_scene`` and ``render()`` for the same
   camera(s), with MuJoCo's default scene flags and with the pipeline's own scene flags
   (shadows and reflections off, fog on).
 
-The shared machine's load drifts, so the three take turns frame by frame (each renders
+The shared machine's load drifts, so the four take turns frame by frame (each renders
 frame i before any renders frame i + 1, the first to go rotating); frames/s are over all
 frames, and the data also gives each one's process CPU time per frame.
 """
@@ -94,6 +97,12 @@ def _alternate(steps: dict[str, Callable[[int], object]], n: int
     return ({k: n / v for k, v in wall.items()}, {k: v / n for k, v in cpu.items()})
 
 
+def _pipeline(frames: render.RunFrames, time_s: float, cull: bool) -> np.ndarray:
+    """``frames.frame(time_s)`` with the renderer's culling on or off."""
+    frames.renderer.cull = cull
+    return frames.frame(float(time_s))
+
+
 def _measure(rec: render.RecordedRun, view: str, size: tuple[int, int], times: np.ndarray
              ) -> tuple[list[int], dict[str, float], dict[str, float]]:
     """Cameras; frames/s and CPU s per frame of the pipeline and both bare loops."""
@@ -107,7 +116,8 @@ def _measure(rec: render.RecordedRun, view: str, size: tuple[int, int], times: n
         frames.frame(float(times[0]))  # warm-up: shader compile, texture upload
         default.frame(qpos[0])
         same.frame(qpos[0])
-        fps, cpu = _alternate({"pipe": lambda i: frames.frame(float(times[i])),
+        fps, cpu = _alternate({"pipe": lambda i: _pipeline(frames, times[i], True),
+                               "all": lambda i: _pipeline(frames, times[i], False),
                                "default": lambda i: default.frame(qpos[i]),
                                "same": lambda i: same.frame(qpos[i])}, len(times))
     finally:
@@ -131,7 +141,8 @@ def run(ctx: BenchContext) -> SuiteResult:
     record, traj = simulate(scenario, plan, time_limit=cfg.mission_s, quiet=True)
     t = Table(f"Rendering: frames/s, pipeline vs bare mujoco.Renderer ({backend})",
               ["view", "size", "renders/frame", "pipeline end to end", "pipeline frames",
-               "bare (default flags)", "bare (same flags)", "pipeline / bare same flags"])
+               "every geom drawn", "bare (default flags)", "bare (same flags)",
+               "pipeline / bare same flags", "every geom drawn / bare same flags"])
     rows = []
     with tempfile.TemporaryDirectory(prefix="auvsim-bench-") as tmp:
         folder = Path(tmp)
@@ -147,10 +158,10 @@ def run(ctx: BenchContext) -> SuiteResult:
                                           speed=speed, fps=30, size=size, quiet=True)
                 cams, fps, cpu = _measure(rec, view, size, times)
                 pipe, bare_def, bare_same = fps["pipe"], fps["default"], fps["same"]
-                ratio = pipe / bare_same
+                ratio, ratio_all = pipe / bare_same, fps["all"] / bare_same
                 e2e = video.frames_per_s
-                t.add(view, f"{size[0]}x{size[1]}", len(cams), e2e, pipe, bare_def, bare_same,
-                      ratio)
+                t.add(view, f"{size[0]}x{size[1]}", len(cams), e2e, pipe, fps["all"], bare_def,
+                      bare_same, ratio, ratio_all)
                 rows.append({"view": view, "size": list(size), "renders_per_frame": len(cams),
                              "video_frames": video.frames, "video_wall_s": video.wall_time_s,
                              "pipeline_end_to_end_fps": e2e, "pipeline_frames_fps": pipe,
@@ -159,9 +170,15 @@ def run(ctx: BenchContext) -> SuiteResult:
                              "pipeline_cpu_s_per_frame": cpu["pipe"],
                              "bare_same_flags_cpu_s_per_frame": cpu["same"],
                              "pipeline_over_bare_same_flags_cpu": cpu["same"] / cpu["pipe"],
+                             "pipeline_all_geoms_fps": fps["all"],
+                             "pipeline_all_geoms_over_bare_same_flags": ratio_all,
+                             "pipeline_all_geoms_cpu_s_per_frame": cpu["all"],
+                             "pipeline_all_geoms_over_bare_same_flags_cpu":
+                                 cpu["same"] / cpu["all"],
                              "frames_timed": len(times)})
     t.notes.append("End to end includes building the render world, replay, overlays and "
                    "H.264 encoding of the clip; 'pipeline frames' is RunFrames.frame alone; "
-                   "'same flags' are the pipeline's scene flags (no shadows or reflections, "
-                   "fog); the three take turns frame by frame.")
+                   "'every geom drawn' the same without culling the model geoms out of view "
+                   "(same frames); 'same flags' are the pipeline's scene flags (no shadows or "
+                   "reflections, fog); the four take turns frame by frame.")
     return SuiteResult(NAME, tables=[t], data={"backend": backend, "rows": rows})

@@ -50,17 +50,38 @@ _EYE = np.eye(3).ravel()
 CULL_MARGIN_PX = 16  # a line segment is left out only this far outside the picture
 
 
+_NONE = int(mujoco.mjtGeom.mjGEOM_NONE)
+_GEOM_OBJ = int(mujoco.mjtObj.mjOBJ_GEOM)
+_UNBOUNDED = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))
+_NO_CULL_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
+
+
 @dataclass(eq=False)
 class _View:
     """One camera's scene and the line segments now in its slots after the model's geoms.
 
-    ``segments`` rows are ``(ax, ay, az, bx, by, bz, style)`` in slot order.
+    ``segments`` rows are ``(ax, ay, az, bx, by, bz, style)`` in slot order;
+    ``bounded`` lists ``(slot, geom id)`` of the model geoms with a bounding sphere
+    (``geom_rbound``), the ones that may be culled; None until first needed.
     """
 
     scene: mujoco.MjvScene
     base: int = -1  # slots of the model's geoms when the segments were written
     segments: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     slots: dict[int, int] = field(default_factory=dict)  # model geom id -> scene slot
+    bounded: tuple[np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class _Frustum:
+    """A pinhole camera's pose and the outward normals of its view, widened by
+    :data:`CULL_MARGIN_PX`: four side planes through the camera and its back plane, in
+    the camera frame (rows; ``unit`` the same rows normalized)."""
+
+    rot: np.ndarray  # camera-to-world rotation (columns: camera axes)
+    origin: np.ndarray
+    faces: np.ndarray  # (5, 3)
+    unit: np.ndarray  # (5, 3)
 
 
 class SceneRenderer:
@@ -80,12 +101,19 @@ class SceneRenderer:
     initialized: the geoms are the same bytes as if all were made afresh. Segments lying
     wholly outside one face of the camera's view (by :data:`CULL_MARGIN_PX` pixels, or
     behind it) are left out, for perspective cameras: they draw no pixel, and the order of
-    those drawn is kept.
+    those drawn is kept. Likewise a model geom whose bounding sphere (``geom_rbound``)
+    lies wholly outside one face is drawn as ``mjGEOM_NONE`` in that frame, while shadows
+    and reflections are off (with either on, a geom out of view can still darken or
+    mirror into it): it keeps its slot, so the draw order of the rest and the segmentation
+    ids are unchanged and the frame is the same bytes, while GL transforms and clips about
+    a third fewer geoms (``cull=False`` draws them all; tests/test_render.py compares).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int,
-                 *, backend: str | None = None, extra_geoms: int = 2000) -> None:
+                 *, backend: str | None = None, extra_geoms: int = 2000,
+                 cull: bool = True) -> None:
         self.backend = backend or require_backend()
+        self.cull = cull  # model geoms out of view drawn as mjGEOM_NONE (class docstring)
         self.model = model
         self.width, self.height = int(width), int(height)
         glob = model.vis.global_
@@ -118,6 +146,8 @@ class SceneRenderer:
         self._buf = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._views: dict[int, _View] = {}
         self._styles: list[tuple[tuple[float, ...], float]] = []  # (rgba, width) per id
+        self._style_rgba: list[np.ndarray] = []  # float32 rgba per style id
+        self._faces: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # fovy -> view planes
 
     def close(self) -> None:
         """Free the GL resources (also done when the object is collected)."""
@@ -158,7 +188,11 @@ class SceneRenderer:
         cam.fixedcamid = int(camera)
         mujoco.mjv_updateScene(self.model, data, self.option, None, cam,
                                mujoco.mjtCatBit.mjCAT_ALL, view.scene)
-        self._add_lines(view, data, int(camera), lines)
+        frustum = self._frustum(data, int(camera))
+        if (self.cull and frustum is not None
+                and not any(view.scene.flags[f] for f in _NO_CULL_FLAGS)):
+            self._cull(view, data, frustum)
+        self._add_lines(view, frustum, lines)
         if recolor:
             self._recolor(view, recolor)
         return view
@@ -167,40 +201,84 @@ class SceneRenderer:
         key = (tuple(float(c) for c in strip.rgba), float(strip.width))
         if key not in self._styles:
             self._styles.append(key)
+            self._style_rgba.append(np.asarray(key[0], dtype=np.float32))
         return self._styles.index(key)
 
-    def _visible(self, a: np.ndarray, b: np.ndarray, data: mujoco.MjData,
-                 camera: int) -> np.ndarray:
-        """Which segments ``a[i]``-``b[i]`` may show in camera ``camera``'s picture."""
+    def _frustum(self, data: mujoco.MjData, camera: int) -> _Frustum | None:
+        """Camera ``camera``'s view (class :class:`_Frustum`); None unless it is a plain
+        perspective camera (no sensor size or distortion), whose view is known here."""
         m = self.model
         if (m.cam_projection[camera] != mujoco.mjtProjection.mjPROJ_PERSPECTIVE
                 or np.any(m.cam_sensorsize[camera]) or np.any(m.cam_distortion[camera])):
+            return None
+        fovy = float(m.cam_fovy[camera])
+        planes = self._faces.get(fovy)
+        if planes is None:
+            f = (self.height / 2.0) / math.tan(math.radians(fovy) / 2.0)
+            half_w = self.width / 2.0 + CULL_MARGIN_PX
+            half_h = self.height / 2.0 + CULL_MARGIN_PX
+            faces = np.array([[f, 0.0, half_w], [-f, 0.0, half_w], [0.0, f, half_h],
+                              [0.0, -f, half_h], [0.0, 0.0, 1.0]])
+            planes = self._faces[fovy] = (faces, faces / np.linalg.norm(faces, axis=1,
+                                                                        keepdims=True))
+        return _Frustum(data.cam_xmat[camera].reshape(3, 3), data.cam_xpos[camera], *planes)
+
+    @staticmethod
+    def _visible(a: np.ndarray, b: np.ndarray, frustum: _Frustum | None) -> np.ndarray:
+        """Which segments ``a[i]``-``b[i]`` may show in the camera's picture."""
+        if frustum is None:
             return np.ones(len(a), dtype=bool)
-        rot, origin = data.cam_xmat[camera].reshape(3, 3), data.cam_xpos[camera]
+        rot, origin = frustum.rot, frustum.origin
         pa, pb = (a - origin) @ rot, (b - origin) @ rot  # camera frame, looking along -z
-        f = (self.height / 2.0) / math.tan(math.radians(float(m.cam_fovy[camera])) / 2.0)
-        half_w = self.width / 2.0 + CULL_MARGIN_PX
-        half_h = self.height / 2.0 + CULL_MARGIN_PX
-        # outward normals of the view's four side planes (through the camera) and its back
-        faces = np.array([[f, 0.0, half_w], [-f, 0.0, half_w], [0.0, f, half_h],
-                          [0.0, -f, half_h], [0.0, 0.0, 1.0]])
-        outside = ((pa @ faces.T) > 0) & ((pb @ faces.T) > 0)
+        faces = frustum.faces.T
+        outside = ((pa @ faces) > 0) & ((pb @ faces) > 0)
         return ~outside.any(axis=1)
 
-    def _add_lines(self, view: _View, data: mujoco.MjData, camera: int,
+    def _bounded(self, view: _View) -> tuple[np.ndarray, np.ndarray]:
+        """``(slots, geom ids)`` of the scene's model geoms that have a bounding sphere."""
+        scn, m = view.scene, self.model
+        pairs = [(i, int(g.objid)) for i in range(view.base)
+                 if (g := scn.geoms[i]).objtype == _GEOM_OBJ
+                 and int(m.geom_type[g.objid]) not in _UNBOUNDED and m.geom_rbound[g.objid] > 0]
+        arr = np.array(pairs, dtype=int).reshape(-1, 2)
+        view.bounded = (arr[:, 0], arr[:, 1])
+        return view.bounded
+
+    def _cull(self, view: _View, data: mujoco.MjData, frustum: _Frustum) -> None:
+        """Draw as ``mjGEOM_NONE`` the model geoms wholly outside the view (class docstring)."""
+        scn = view.scene
+        if scn.ngeom != view.base:  # other model geoms: nothing after them is valid
+            view.base, view.segments, view.slots = scn.ngeom, np.zeros((0, 7)), {}
+            view.bounded = None
+        for _ in range(2):
+            slots, gids = view.bounded or self._bounded(view)
+            centre = (data.geom_xpos[gids] - frustum.origin) @ frustum.rot
+            # wholly outside a face, with 1 mm and 0.1 % to spare (float32 vertices in GL)
+            radius = self.model.geom_rbound[gids] * 1.001 + 1e-3
+            out = ((centre @ frustum.unit.T) > radius[:, None]).any(axis=1)
+            geoms = [scn.geoms[i] for i in slots[out]]
+            if all(g.objtype == _GEOM_OBJ and g.objid == k
+                   for g, k in zip(geoms, gids[out], strict=True)):
+                for g in geoms:
+                    g.type = _NONE
+                return
+            view.bounded = None  # the slots moved (model geoms shown or hidden): map again
+
+    def _add_lines(self, view: _View, frustum: _Frustum | None,
                    lines: Sequence[LineStrip]) -> None:
         """Append ``lines`` as ``mjGEOM_LINE`` geoms after the model's (class docstring)."""
         scn = view.scene
         base = scn.ngeom
         if base != view.base:  # other model geoms: nothing after them is valid
             view.base, view.segments, view.slots = base, np.zeros((0, 7)), {}
+            view.bounded = None
         parts = []
         for strip in lines:
             pts = np.asarray(strip.points, dtype=float)
             if len(pts) < 2:
                 continue
             a, b = pts[:-1], pts[1:]
-            keep = self._visible(a, b, data, camera)
+            keep = self._visible(a, b, frustum)
             style = np.full((int(keep.sum()), 1), float(self._style(strip)))
             parts.append(np.hstack([a[keep], b[keep], style]))
         new = np.vstack(parts) if parts else np.zeros((0, 7))
@@ -214,10 +292,10 @@ class SceneRenderer:
         line = mujoco.mjtGeom.mjGEOM_LINE
         for j in np.flatnonzero(~same):
             g = scn.geoms[base + j]
-            rgba, width = self._styles[int(new[j, 6])]
+            sid = int(new[j, 6])
+            width = self._styles[sid][1]
             if not moved[j]:
-                mujoco.mjv_initGeom(g, line, _ZERO, _ZERO, _EYE,
-                                    np.asarray(rgba, dtype=np.float32))
+                mujoco.mjv_initGeom(g, line, _ZERO, _ZERO, _EYE, self._style_rgba[sid])
             mujoco.mjv_connector(g, line, width, new[j, :3], new[j, 3:6])
         view.segments = new
         scn.ngeom = base + n
