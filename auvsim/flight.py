@@ -49,6 +49,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -87,6 +88,7 @@ __all__ = [
     "STATUS_COMPLETED",
     "STATUS_EXCEEDS_CAPABILITY",
     "STATUS_STALLED",
+    "COMPILED_MIN_STEPS",
     "Flight",
     "FlightLog",
     "Rates",
@@ -98,6 +100,7 @@ __all__ = [
     "default_time_limit",
     "fly",
     "scheduled_mission_time",
+    "use_compiled_hydrodynamics",
 ]
 
 STATUS_COMPLETED = "completed"
@@ -127,6 +130,7 @@ def assemble_vehicle(
     control_hz: float = DEFAULT_CONTROL_HZ,
     feedforward: bool = True,
     supply_voltage: float = DEFAULT_BATTERY_VOLTAGE,
+    compiled: bool = True,
 ) -> Vehicle:
     """Parameters from ``model``, hydrodynamics in ``current``, a controller for ``control_hz``.
 
@@ -134,12 +138,13 @@ def assemble_vehicle(
     ``feedforward`` it is told the current (as a DVL/INS estimate would), else its
     integrators alone fight it. The thrusters are T200s at ``supply_voltage`` (V): their
     actuators' ``ctrlrange`` becomes the curve's limits (set on ``model``) and the
-    controller commands them through the curve (:mod:`auvsim.thrusters`).
+    controller commands them through the curve (:mod:`auvsim.thrusters`). ``compiled``:
+    the hydrodynamic forces from :mod:`auvsim.hydro_kernel` (the same bits, faster).
     """
     curve = t200_curve(supply_voltage)
     set_thrust_limits(model, curve.limits)
     params = VehicleParams.from_model(model)
-    hydro = Hydrodynamics(model, None, params, current)
+    hydro = Hydrodynamics(model, None, params, current, compiled=compiled)
     design = design_gains(params, DesignTarget(sample_rate_hz=float(control_hz)))
     controller = Controller(params, thruster_matrix(model), design=design,
                             current=current if feedforward else None, thrusters=curve)
@@ -197,6 +202,23 @@ class Recorder:
     def arrays(self) -> dict[str, np.ndarray]:
         """The rows so far, one array per key (copies)."""
         return {k: v[: self.n].copy() for k, v in self._buf.items()}
+
+
+COMPILED_MIN_STEPS = 100_000  # physics steps after which the compiled kernel pays back
+
+
+def use_compiled_hydrodynamics(requested: bool | None, steps: float) -> bool:
+    """Whether a flight of about ``steps`` physics steps uses the compiled hydrodynamics.
+
+    The compiled forces are the same bits as the Python ones and save about 15 µs a
+    physics step, but loading numba and the cached kernel costs about 2 s once per
+    process: ``None`` (auto) takes them when this process has loaded them already or the
+    flight is long enough to pay for it (:data:`COMPILED_MIN_STEPS`); the envelope's
+    workers, which fly many runs, ask for them (``True``).
+    """
+    if requested is not None:
+        return bool(requested)
+    return "auvsim.hydro_kernel" in sys.modules or steps >= COMPILED_MIN_STEPS
 
 
 def current_field(scenario: Scenario, current: Any = None) -> CurrentField:
@@ -332,12 +354,14 @@ def assemble(
     timestep: float = DEFAULT_TIMESTEP,
     current_feedforward: bool = True,
     disturbance: RunDisturbance | None = None,
+    compiled_hydrodynamics: bool | None = None,
 ) -> Flight:
     """Build the :class:`Flight` of ``plan`` (a :class:`PlanInput`, a ``Plan`` or a path).
 
     See :func:`auvsim.runner.simulate` for the arguments. A ``disturbance`` replaces the
     current with its own field (mean and turbulence), offsets the start position and
     gives the flight its navigation estimate and thruster fault.
+    ``compiled_hydrodynamics``: see :func:`use_compiled_hydrodynamics` (None: auto).
     """
     setup0 = time.perf_counter()
     plan = plan_input(plan, scenario)
@@ -359,8 +383,11 @@ def assemble(
     # the default time limit: the schedule in the run's mean current (before turbulence)
     mean = spec if disturbance is None else dataclasses.replace(
         spec, velocity=disturbance.mean_current)
-    default_limit = default_time_limit(plan, scenario, mean,
-                                       guidance=_schedule(plan, scenario, mean, capability))
+    schedule = _schedule(plan, scenario, mean, capability)
+    default_limit = default_time_limit(plan, scenario, mean, guidance=schedule)
+    compiled = use_compiled_hydrodynamics(
+        compiled_hydrodynamics,
+        scheduled_mission_time(plan, scenario, mean, guidance=schedule) / timestep)
     limit = default_limit if time_limit is None else float(time_limit)
     if not (math.isfinite(limit) and limit > 0):
         raise UserError(f"the time limit must be a positive number of seconds, got {limit}")
@@ -370,7 +397,8 @@ def assemble(
     data = world.make_data()
     vehicle = assemble_vehicle(model, spec, control_hz=control_hz,
                                feedforward=current_feedforward,
-                               supply_voltage=scenario.vehicle.battery_voltage)
+                               supply_voltage=scenario.vehicle.battery_voltage,
+                               compiled=compiled)
     path = Path(wp)
     qa, da = world.qpos_adr, world.dof_adr
     state0 = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7], data.qvel[da : da + 6])

@@ -165,6 +165,7 @@ def simulate(
     quiet: bool = True,
     disturbance: RunDisturbance | None = None,
     wall_time_limit: float | None = None,
+    compiled_hydrodynamics: bool | None = None,
 ) -> tuple[RunRecord, Trajectory]:
     """Fly ``plan`` (a :class:`PlanInput`, a planner ``Plan`` or a plan.json path).
 
@@ -182,11 +183,13 @@ def simulate(
     guidance and controller seeing its navigation estimate (contacts and clearance use
     the truth), its thruster fault on the applied commands and its start offset;
     run.json then records it under ``disturbance``. ``wall_time_limit`` (s of wall
-    clock) raises TimeoutError when the flight runs longer.
+    clock) raises TimeoutError when the flight runs longer. ``compiled_hydrodynamics``:
+    :func:`auvsim.flight.use_compiled_hydrodynamics` (None: auto; the same run either way).
     """
     flight = assemble(scenario, plan, current=current, seed=seed, control_hz=control_hz,
                       record_hz=record_hz, time_limit=time_limit, timestep=timestep,
-                      current_feedforward=current_feedforward, disturbance=disturbance)
+                      current_feedforward=current_feedforward, disturbance=disturbance,
+                      compiled_hydrodynamics=compiled_hydrodynamics)
     log = fly(flight, quiet=quiet, wall_time_limit=wall_time_limit)
     traj = Trajectory(**flight.recorder.arrays())
     record = _make_record(flight, log, traj)

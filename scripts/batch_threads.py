@@ -45,7 +45,8 @@ def _digest(arrays: dict[str, np.ndarray]) -> str:
 
 def _fly(scenario: Any, plan: Any, k: int, limit: float) -> dict[str, Any]:
     d = draw(Uncertainty(), run_rng(0, k), nominal_mission_time(plan, scenario))
-    flight = assemble(scenario, plan, disturbance=d, time_limit=limit)
+    flight = assemble(scenario, plan, disturbance=d, time_limit=limit,
+                      compiled_hydrodynamics=True)
     t0 = time.perf_counter()
     log = fly(flight)
     return {"run": k, "digest": _digest(flight.recorder.arrays()), "steps": log.steps,

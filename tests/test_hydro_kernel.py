@@ -132,3 +132,13 @@ def test_a_replaced_passive_callback_falls_back_to_the_python_path() -> None:
     assert hk.active()
     ref_hydro.step(ref, 10)
     assert np.array_equal(data.qpos, ref.qpos) and np.array_equal(data.qvel, ref.qvel)
+
+
+def test_auto_compiles_for_long_flights_or_once_the_kernel_is_loaded(monkeypatch) -> None:  # noqa: ANN001
+    from auvsim.flight import COMPILED_MIN_STEPS, use_compiled_hydrodynamics
+
+    assert use_compiled_hydrodynamics(True, 1.0) and not use_compiled_hydrodynamics(False, 1e9)
+    assert use_compiled_hydrodynamics(None, 10.0)  # this process has loaded the kernel
+    monkeypatch.delitem(__import__("sys").modules, "auvsim.hydro_kernel")
+    assert not use_compiled_hydrodynamics(None, COMPILED_MIN_STEPS - 1)
+    assert use_compiled_hydrodynamics(None, COMPILED_MIN_STEPS)

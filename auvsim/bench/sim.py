@@ -69,7 +69,8 @@ def run(ctx: BenchContext) -> SuiteResult:
     plan = group_a_plan(ctx)
     limit = QUICK_TIME_LIMIT if ctx.quick else None
     ctx.log("sim: flying group-a")
-    record, _ = runner.simulate(scenario, plan, time_limit=limit, quiet=ctx.quiet)
+    record, _ = runner.simulate(scenario, plan, time_limit=limit, quiet=ctx.quiet,
+                                compiled_hydrodynamics=True)
     ctx.cache[f"run:group-a:{ctx.seed}:{limit}"] = record
     loop_rate = record.sim_steps / record.wall_time_s
     world = world_mod.build_world(scenario, waypoints=np.asarray(plan.waypoints),

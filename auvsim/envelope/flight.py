@@ -64,7 +64,8 @@ def _simulate(job: Job, disturbance: RunDisturbance,
                     disturbance=disturbance, seed=job.seed, control_hz=job.control_hz,
                     time_limit=job.time_limit_s,
                     current_feedforward=job.current_feedforward,
-                    wall_time_limit=job.wall_time_limit_s, quiet=True)
+                    wall_time_limit=job.wall_time_limit_s, quiet=True,
+                    compiled_hydrodynamics=True)  # a worker flies many runs
 
 
 def mission_leg(segments: np.ndarray, inspection_waypoints: tuple[int, ...]) -> np.ndarray:
