@@ -82,6 +82,13 @@ class Path:
         self._dl: list[Point] = [(float(x), float(y), float(z)) for x, y, z in seg]
         self._ddl = [float(x) for x in self._dd]
         self._len = [float(x) for x in self.segment_lengths]
+        self._n_live = len(self._live)
+        # per segment k: (ax, ay, az, dx, dy, dz, |d|^2) of segment_distance and
+        # (x, y, z, ux, uy, uz, s_k) of point_at, unpacked in one step
+        starts = self._W[:-1]
+        self._segd = [(*a, *d, dd) for a, d, dd in zip(starts, self._dl, self._ddl, strict=True)]
+        self._segp = [(*a, *u, s0)
+                      for a, u, s0 in zip(starts, self._unit, self._s[:-1], strict=True)]
 
     @property
     def n_segments(self) -> int:
@@ -104,10 +111,11 @@ class Path:
 
     def segment_at(self, s: float) -> int:
         """Scalar :meth:`segments_at` (0 when there is no live segment)."""
-        if not self._live:
+        if not self._n_live:
             return 0
+        # bisect_right returns at most the list's length, so only j < 0 needs clamping
         j = bisect.bisect_right(self._live_starts, s) - 1
-        return self._live[min(max(j, 0), len(self._live) - 1)]
+        return self._live[j if j > 0 else 0]
 
     def clamp(self, s: float) -> float:
         """``s`` clamped to ``[0, length]``."""
@@ -115,17 +123,35 @@ class Path:
 
     def point_at(self, s: float) -> Point:
         """The point at arc length ``s`` (clamped to ``[0, length]``)."""
-        if not self._live:
+        if not self._n_live:
             return self._W[0]
-        s = self.clamp(s)
-        k = self.segment_at(s)
-        (x, y, z), (dx, dy, dz) = self._W[k], self._unit[k]
-        a = s - self._s[k]
+        # clamp: as min(max(s, 0.0), length), NaN passing through as there
+        if s < 0.0:
+            s = 0.0
+        elif s > self.length:
+            s = self.length
+        j = bisect.bisect_right(self._live_starts, s) - 1
+        x, y, z, dx, dy, dz, s0 = self._segp[self._live[j if j > 0 else 0]]
+        a = s - s0
         return (x + a * dx, y + a * dy, z + a * dz)
+
+    def locate(self, s: float) -> tuple[int, Point]:
+        """``(segment_at(s'), point_at(s'))`` for ``s'`` = ``s`` clamped (one lookup)."""
+        if not self._n_live:
+            return 0, self._W[0]
+        if s < 0.0:
+            s = 0.0
+        elif s > self.length:
+            s = self.length
+        j = bisect.bisect_right(self._live_starts, s) - 1
+        k = self._live[j if j > 0 else 0]
+        x, y, z, dx, dy, dz, s0 = self._segp[k]
+        a = s - s0
+        return k, (x + a * dx, y + a * dy, z + a * dz)
 
     def direction_at(self, s: float) -> Point:
         """Unit direction of the path at arc length ``s`` (zero without a live segment)."""
-        if not self._live:
+        if not self._n_live:
             return (0.0, 0.0, 0.0)
         return self._unit[self.segment_at(self.clamp(s))]
 
@@ -133,7 +159,7 @@ class Path:
 
     def segment_distance(self, k: int, p: Point) -> tuple[float, float]:
         """``(t, distance)`` from ``p`` to segment ``k``; ``t`` in [0, 1] of the nearest point."""
-        (ax, ay, az), (dx, dy, dz), dd = self._W[k], self._dl[k], self._ddl[k]
+        ax, ay, az, dx, dy, dz, dd = self._segd[k]
         rx, ry, rz = p[0] - ax, p[1] - ay, p[2] - az
         t = (rx * dx + ry * dy + rz * dz) / dd if dd > 0.0 else 0.0
         t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
@@ -168,16 +194,25 @@ class Path:
         Returns ``(arc length, distance, segment index)``; a window that overlaps no
         live segment searches the one at ``s_lo``.
         """
-        if not self._live:
+        if not self._n_live:
             return 0.0, math.dist(p, self._W[0]), 0
         j0 = bisect.bisect_left(self._live_ends, s_lo - EPS)
         j1 = bisect.bisect_right(self._live_starts, s_hi + EPS) - 1
         if j1 < j0:
             j0 = j1 = self._live.index(self.segment_at(s_lo))
-        best_d, best_s, best_k = math.inf, 0.0, self._live[j0]
+        live, segd = self._live, self._segd
+        px, py, pz = p[0], p[1], p[2]
+        best_d, best_s, best_k = math.inf, 0.0, live[j0]
+        sqrt = math.sqrt
         for j in range(j0, j1 + 1):
-            k = self._live[j]
-            t, d = self.segment_distance(k, p)
+            k = live[j]
+            # segment_distance(k, p), inlined
+            ax, ay, az, dx, dy, dz, dd = segd[k]
+            rx, ry, rz = px - ax, py - ay, pz - az
+            t = (rx * dx + ry * dy + rz * dz) / dd if dd > 0.0 else 0.0
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            ex, ey, ez = rx - t * dx, ry - t * dy, rz - t * dz
+            d = sqrt(ex * ex + ey * ey + ez * ez)
             if d < best_d:
                 best_d, best_s, best_k = d, self._s[k] + t * self._len[k], k
         return best_s, best_d, best_k

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 from scipy.signal import lfilter
 
 from auvcommon.current import CurrentField
+from auvsim.frames import quat_to_yaw
 from auvsim.vehicle import N_THRUSTERS
 from planner.uncertainty import Uncertainty
 
@@ -231,24 +232,28 @@ class NavigationEstimate:
             self._ex += w * nx
             self._ey += w * ny
         self._t_last = t
-        p = np.array(true_position, dtype=float)
-        p[0] += self._ex
-        p[1] += self._ey
+        px, py, pz = np.asarray(true_position, dtype=float).reshape(3).tolist()
+        p = np.array([px + self._ex, py + self._ey, pz])  # the truth plus the error
         yaw = float(true_yaw) + self.heading_sigma * nh
         return p, np.array(true_velocity, dtype=float), yaw
 
     def seen(self, t: float, state: Any) -> Any:
         """The estimate of a vehicle state (a ``VehicleState``: position, quaternion,
         velocity, angular velocity): :meth:`estimate`, with the attitude turned about the
-        world z axis by the heading error (roll, pitch and body rates are the truth)."""
-        pos, vel, yaw = self.estimate(t, state.position, state.velocity, state.yaw)
+        world z axis by the heading error (roll, pitch and body rates are the truth).
+
+        The true heading is :func:`auvsim.frames.quat_to_yaw` of the quaternion, the
+        state's ``yaw`` to the bit without building the rotation matrix it caches (the
+        true state is not used after this)."""
+        yaw0 = quat_to_yaw(state.quaternion)
+        pos, vel, yaw = self.estimate(t, state.position, state.velocity, yaw0)
         return replace(state, position=pos, velocity=vel,
-                       quaternion=yawed(state.quaternion, yaw - state.yaw))
+                       quaternion=yawed(state.quaternion, yaw - yaw0))
 
 
 def yawed(quaternion: ArrayLike, delta: float) -> np.ndarray:
     """``quaternion`` (w, x, y, z) turned by ``delta`` rad about the world z axis."""
-    w, x, y, z = (float(v) for v in np.asarray(quaternion, dtype=float))
+    w, x, y, z = np.asarray(quaternion, dtype=float).reshape(4).tolist()
     c, s = math.cos(0.5 * delta), math.sin(0.5 * delta)
     return np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
 

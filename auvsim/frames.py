@@ -17,9 +17,33 @@ import numpy as np
 __all__ = ["mat_to_yaw", "quat_to_mat", "quat_to_yaw", "yaw_to_quat"]
 
 
+def _unit_wxyz(q: np.ndarray) -> tuple[float, float, float, float] | None:
+    """``q / np.linalg.norm(q)`` as four floats, for a float64 array of 4 numbers (None
+    for a zero quaternion, which numpy turns into NaNs with a warning).
+
+    ``np.linalg.norm`` of a real vector is ``sqrt(x.dot(x))`` of ``x.ravel(order="K")``;
+    the same dot product and a correctly rounded square root give the same bits without
+    the function's overhead, and each quotient is the same IEEE division as numpy's.
+    """
+    x = q.ravel(order="K")
+    n = math.sqrt(float(x.dot(x)))
+    if n == 0.0:
+        return None
+    w, a, b, c = x.tolist()
+    return w / n, a / n, b / n, c / n
+
+
+def _is_wxyz(q: object) -> bool:
+    return type(q) is np.ndarray and q.shape == (4,) and q.dtype == np.float64
+
+
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Body-to-world rotation matrix (3, 3) of a quaternion ``(w, x, y, z)``, normalised first."""
-    w, x, y, z = q / np.linalg.norm(q)
+    u = _unit_wxyz(q) if _is_wxyz(q) else None
+    if u is not None:
+        w, x, y, z = u  # plain floats: the same operations, the same bits
+    else:
+        w, x, y, z = q / np.linalg.norm(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -33,8 +57,16 @@ def mat_to_yaw(R: np.ndarray) -> float:
 
 
 def quat_to_yaw(q: np.ndarray) -> float:
-    """Heading (rad, in [-pi, pi]) of a quaternion ``(w, x, y, z)``."""
-    return mat_to_yaw(quat_to_mat(np.asarray(q, dtype=float)))
+    """Heading (rad, in [-pi, pi]) of a quaternion ``(w, x, y, z)``.
+
+    ``mat_to_yaw(quat_to_mat(q))`` to the bit, from the two matrix entries it reads.
+    """
+    a = np.asarray(q, dtype=float)
+    u = _unit_wxyz(a) if _is_wxyz(a) else None
+    if u is None:
+        return mat_to_yaw(quat_to_mat(a))
+    w, x, y, z = u
+    return math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
 
 
 def yaw_to_quat(yaw: float) -> list[float]:

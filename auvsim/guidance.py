@@ -50,7 +50,7 @@ import numpy as np
 
 from auvcommon.current import CurrentField
 from auvcommon.errors import PlanFileError
-from auvcommon.path import Path
+from auvcommon.path import Path, Point
 from auvsim.speed_profile import NEAR_NET_DISTANCE, Capability, Exceeded, SpeedProfile
 from planner.scenario import (
     DEFAULT_ARRIVAL_TOLERANCE,
@@ -73,9 +73,19 @@ CAPABILITY_CHECK_S = 1.0  # s between capability checks in a time-varying curren
 CAPABILITY_TIME_S = 10.0  # s of failed checks before a time-varying current is beyond it
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(a: float) -> float:
     """Wrap an angle (rad) into [-pi, pi)."""
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
+    return (float(a) + math.pi) % _TWO_PI - math.pi
+
+
+def _norm(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` without its overhead: the same ``sqrt(x.dot(x))`` of
+    the flattened array (numpy's own path for a real vector), so the same bits."""
+    a = np.asarray(v, dtype=float).ravel(order="K")
+    return math.sqrt(float(a.dot(a)))
 
 
 class GuidanceMode(enum.IntEnum):
@@ -259,6 +269,8 @@ class Guidance:
         stops = [_Stop(float(path.s_vertex[i]), W[i].copy(), j) for j, i in enumerate(idx)]
         stops.append(_Stop(path.length, W[-1].copy(), None))
         self.stops: tuple[_Stop, ...] = tuple(stops)
+        self._stop_points = [q.point for q in self.stops]
+        self._last_stop = len(self.stops) - 1
         self._look_list = None if look_at is None else [
             tuple(float(c) for c in q) for q in look_at]
 
@@ -303,6 +315,11 @@ class Guidance:
         self.exceeded: Exceeded | None = self.profile.exceeded if self._steady else None
         self._check_t = -math.inf
         self._failing_since: float | None = None
+        # the last path.locate / profile.speed asked (NaN: none yet); pure functions of s
+        self._ref_s = math.nan
+        self._ref: tuple[int, Point] = (0, (0.0, 0.0, 0.0))
+        self._speed_s = math.nan
+        self._speed = 0.0
 
     @property
     def stop(self) -> _Stop:
@@ -317,6 +334,24 @@ class Guidance:
         self._yaw_ref = wrap_angle(self._yaw_ref + move)
         return move / dt if dt > 0 else 0.0
 
+    def _ref_at(self, s: float) -> tuple[int, Point]:
+        """``path.locate(s)``, remembered for the last ``s`` asked (the carrot's arc
+        length is asked for again at the next update while it stands or holds)."""
+        if s != self._ref_s:
+            self._ref_s, self._ref = s, self.path.locate(s)
+        return self._ref
+
+    def _speed_at(self, s: float) -> float:
+        """``profile.speed(s)``, remembered for the last ``s`` asked."""
+        if s != self._speed_s:
+            k, _ = self._ref_at(s)
+            # locate clamps s to [0, length]; profile.speed clamps it the same way
+            L = self.path.length
+            sc = 0.0 if s < 0.0 else (L if s > L else s)
+            self._speed_s = s
+            self._speed = self.profile.speed_in(k, sc) if self.path.has_live_segment else 0.0
+        return self._speed
+
     def update(
         self, t: float, position: np.ndarray, velocity: np.ndarray | None = None,
         yaw: float | None = None,
@@ -328,91 +363,123 @@ class Guidance:
         world m/s, is given) and facing the cage within ``yaw_tolerance`` (when ``yaw``,
         rad, is given).
         """
-        st, path, profile = self.settings, self.path, self.profile
-        px, py, pz = (float(c) for c in np.asarray(position, dtype=float).reshape(3))
+        # Plain float arithmetic throughout; every min/max of the original formulation
+        # is written as the comparison Python's min/max make (first argument kept on a
+        # tie), so the results are the same to the bit.
+        st, path = self.settings, self.path
+        if (type(position) is np.ndarray and position.shape == (3,)
+                and position.dtype == np.float64):
+            px, py, pz = position.tolist()
+        else:
+            px, py, pz = (float(c) for c in np.asarray(position, dtype=float).reshape(3))
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             raise ValueError("vehicle position is not finite")
         p = (px, py, pz)
-        dt = 0.0 if self._t_prev is None else float(t) - self._t_prev
+        t = float(t)
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
         if dt < 0:
             raise ValueError(f"time went backwards ({t} < {self._t_prev})")
-        self._t_prev = float(t)
+        self._t_prev = t
         reached = inspected = None
         counted = False
-        stop = self.stop
-        stop_p = stop.point
+        i_stop = self._stop
+        if i_stop > self._last_stop:
+            i_stop = self._last_stop
+        stop = self.stops[i_stop]
+        stop_s = stop.s
+        stop_p = self._stop_points[i_stop]
         vel_ref = (0.0, 0.0, 0.0)
-        yaw_target = self._yaw_ref
+        yaw_ref = self._yaw_ref
+        yaw_target = yaw_ref
+        mode = self.mode
+        look = st.look_ahead
+        s_ref = self._s_ref
 
-        if self.mode == GuidanceMode.TRANSIT:
-            gap = math.dist(p, path.point_at(self._s_ref))
-            pace = min(1.0, max(0.0, 2.0 - 2.0 * gap / st.look_ahead))
-            if self._s_ref < stop.s:
-                speed = max(profile.speed(self._s_ref), st.creep_speed) * pace
-                self._s_ref = min(self._s_ref + speed * dt, stop.s)
-            if self._s_ref < stop.s:  # the carrot's velocity over the coming interval
-                speed = max(profile.speed(self._s_ref), st.creep_speed) * pace
-                dx, dy, dz = path.direction_at(self._s_ref)
+        if mode is GuidanceMode.TRANSIT:
+            gap = math.dist(p, self._ref_at(s_ref)[1])
+            w = 2.0 - 2.0 * gap / look  # min(1.0, max(0.0, w))
+            w = w if w > 0.0 else 0.0
+            pace = w if w < 1.0 else 1.0
+            creep = st.creep_speed
+            if s_ref < stop_s:
+                v = self._speed_at(s_ref)
+                speed = (creep if creep > v else v) * pace
+                n = s_ref + speed * dt  # min(n, stop_s)
+                s_ref = stop_s if stop_s < n else n
+                self._s_ref = s_ref
+            k, (hx, hy, hz) = self._ref_at(s_ref)
+            if s_ref < stop_s:  # the carrot's velocity over the coming interval
+                v = self._speed_at(s_ref)
+                speed = (creep if creep > v else v) * pace
+                dx, dy, dz = path._unit[k] if path._n_live else (0.0, 0.0, 0.0)
                 vel_ref = (speed * dx, speed * dy, speed * dz)
-            hx, hy, _ = path.point_at(self._s_ref)
-            ax, ay, _ = path.point_at(min(self._s_ref + st.look_ahead, stop.s))
-            yaw_target = _bearing(ax - hx, ay - hy, self._yaw_ref)
+            a = s_ref + look  # min(a, stop_s)
+            ax, ay, _ = path.point_at(stop_s if stop_s < a else a)
+            yaw_target = _bearing(ax - hx, ay - hy, yaw_ref)
             if (stop.inspection is not None and self._look_list is not None
-                    and stop.s - self._s_ref <= st.turn_distance):
+                    and stop_s - s_ref <= st.turn_distance):
                 cx, cy, _ = self._look_list[stop.inspection]
                 yaw_target = _bearing(cx - stop_p[0], cy - stop_p[1], yaw_target)
-            if self._s_ref >= stop.s and math.dist(p, stop_p) <= st.arrival_tolerance:
-                self.mode = GuidanceMode.DONE if stop.inspection is None else GuidanceMode.HOLD
+            if s_ref >= stop_s and math.dist(p, stop_p) <= st.arrival_tolerance:
+                mode = GuidanceMode.DONE if stop.inspection is None else GuidanceMode.HOLD
+                self.mode = mode
                 self._hold_elapsed = 0.0
                 if stop.inspection is not None:
                     reached = stop.inspection
                     self.reached_count += 1
-        elif self.mode == GuidanceMode.HOLD:
+        elif mode is GuidanceMode.HOLD:
             if self._look_list is not None and stop.inspection is not None:
                 cx, cy, _ = self._look_list[stop.inspection]
-                yaw_target = _bearing(cx - px, cy - py, self._yaw_ref)
-            still = velocity is None or float(
-                np.linalg.norm(np.asarray(velocity, dtype=float))) <= st.hold_speed
+                yaw_target = _bearing(cx - px, cy - py, yaw_ref)
+            still = velocity is None or _norm(velocity) <= st.hold_speed
             facing = yaw is None or self._look_list is None or abs(
                 wrap_angle(yaw_target - float(yaw))) <= st.yaw_tolerance
             if math.dist(p, stop_p) <= st.arrival_tolerance and still and facing:
                 self._hold_elapsed += dt
                 counted = dt > 0
 
-        yaw_rate_ref = self._limit_yaw(yaw_target, dt)
+        # _limit_yaw, inlined
+        err = (yaw_target - yaw_ref + math.pi) % _TWO_PI - math.pi
+        step = st.yaw_rate * dt
+        lo = -step  # move = min(max(err, -step), step)
+        move = lo if lo > err else err
+        move = step if step < move else move
+        yaw_ref = (yaw_ref + move + math.pi) % _TWO_PI - math.pi
+        self._yaw_ref = yaw_ref
+        yaw_rate_ref = move / dt if dt > 0 else 0.0
         hold_elapsed = self._hold_elapsed
-        if self.mode == GuidanceMode.HOLD and self._hold_elapsed >= st.hold_time - 1e-12:
+        if mode is GuidanceMode.HOLD and hold_elapsed >= st.hold_time - 1e-12:
             inspected = stop.inspection
             self.inspected_count += 1
             self._stop += 1
             self._hold_elapsed = 0.0
-            self.mode = GuidanceMode.TRANSIT
+            mode = self.mode = GuidanceMode.TRANSIT
 
-        if self.mode == GuidanceMode.TRANSIT:
-            position_ref = np.array(path.point_at(self._s_ref))
+        if mode is GuidanceMode.TRANSIT:
+            position_ref = np.array(self._ref_at(s_ref)[1])
         else:
             position_ref = stop.position.copy()
 
-        if (not self._steady and self.exceeded is None and self.mode == GuidanceMode.TRANSIT
-                and float(t) - self._check_t >= CAPABILITY_CHECK_S - 1e-9):
-            self._check_capability(float(t))
+        if (not self._steady and self.exceeded is None and mode is GuidanceMode.TRANSIT
+                and t - self._check_t >= CAPABILITY_CHECK_S - 1e-9):
+            self._check_capability(t)
         # the vehicle's progress: from its last segment to just past the carrot
         k_prev = path.segment_at(self._s_vehicle)
-        s_v, xte, seg = path.project(p, path._s[k_prev], self._s_ref + st.look_ahead)
+        s_v, xte, seg = path.project(p, path._s[k_prev], s_ref + look)
         self._s_vehicle = s_v
         if (self._progress_t is None or counted or reached is not None or inspected is not None
-                or self._s_ref > self._progress_s + st.stall_distance):
-            self._progress_s, self._progress_t = self._s_ref, float(t)
+                or s_ref > self._progress_s + st.stall_distance):
+            self._progress_s, self._progress_t = s_ref, t
         return GuidanceOutput(
             position_ref=position_ref,
             velocity_ref=np.array(vel_ref),
-            yaw_ref=float(self._yaw_ref),
-            yaw_rate_ref=float(yaw_rate_ref),
-            mode=self.mode,
+            yaw_ref=yaw_ref,
+            yaw_rate_ref=yaw_rate_ref,
+            mode=mode,
             segment=seg,
             cross_track_error=xte,
-            path_s=float(self._s_ref),
-            hold_elapsed=float(hold_elapsed),
+            path_s=s_ref,
+            hold_elapsed=hold_elapsed,
             reached=reached,
             inspected=inspected,
         )

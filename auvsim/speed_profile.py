@@ -270,6 +270,11 @@ class SpeedProfile:
         self.vertex_speed = vs
         self._v = [float(x) for x in vs]
         self._cap = [float(x) for x in cap]
+        self._a2 = 2.0 * self.max_acceleration
+        # per segment k: (s_k, s_k+1, v_k^2, v_k+1^2, cap_k) of speed()
+        sv, vv = path._s, self._v
+        self._seg = [(sv[k], sv[k + 1], vv[k] * vv[k], vv[k + 1] * vv[k + 1], c)
+                     for k, c in enumerate(self._cap)]
 
     def _water(self, point: np.ndarray) -> np.ndarray:
         c = self._current
@@ -340,10 +345,16 @@ class SpeedProfile:
         if not path.has_live_segment:
             return 0.0
         s = path.clamp(s)
-        k = path.segment_at(s)
-        a2 = 2.0 * self.max_acceleration
-        s0, s1 = path._s[k], path._s[k + 1]
-        v0, v1 = self._v[k], self._v[k + 1]
-        up = math.sqrt(v0 * v0 + a2 * max(s - s0, 0.0))
-        down = math.sqrt(v1 * v1 + a2 * max(s1 - s, 0.0))
-        return min(up, down, self._cap[k])
+        return self.speed_in(path.segment_at(s), s)
+
+    def speed_in(self, k: int, s: float) -> float:
+        """:meth:`speed` at ``s`` in ``[0, length]`` on its segment ``k``
+        (``path.segment_at(s)``), for a caller that has located ``s`` already."""
+        s0, s1, v0v0, v1v1, cap = self._seg[k]
+        a2 = self._a2
+        d = s - s0  # max(d, 0.0), max(e, 0.0) and the 3-way min, as comparisons
+        up = math.sqrt(v0v0 + a2 * (0.0 if 0.0 > d else d))
+        e = s1 - s
+        down = math.sqrt(v1v1 + a2 * (0.0 if 0.0 > e else e))
+        m = down if down < up else up
+        return cap if cap < m else m
