@@ -247,8 +247,19 @@ class NavigationEstimate:
         true state is not used after this)."""
         yaw0 = quat_to_yaw(state.quaternion)
         pos, vel, yaw = self.estimate(t, state.position, state.velocity, yaw0)
-        return replace(state, position=pos, velocity=vel,
-                       quaternion=yawed(state.quaternion, yaw - yaw0))
+        quat = yawed(state.quaternion, yaw - yaw0)
+        cls = type(state)
+        fast = _FOUR_FIELDS.get(cls)
+        if fast is None:  # a dataclass of exactly these four fields: build it directly
+            fast = _FOUR_FIELDS[cls] = set(getattr(cls, "__dataclass_fields__", ())) == {
+                "position", "quaternion", "velocity", "angular_velocity"}
+        if fast:
+            return cls(position=pos, quaternion=quat, velocity=vel,
+                       angular_velocity=state.angular_velocity)
+        return replace(state, position=pos, velocity=vel, quaternion=quat)
+
+
+_FOUR_FIELDS: dict[type, bool] = {}  # per state class: replace() by a direct constructor call
 
 
 def yawed(quaternion: ArrayLike, delta: float) -> np.ndarray:

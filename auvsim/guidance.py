@@ -180,6 +180,9 @@ class GuidanceOutput:
     inspected: int | None = None
 
 
+_new_output = object.__new__
+
+
 @dataclass(frozen=True)
 class _Stop:
     s: float  # arc length of the stop
@@ -396,22 +399,26 @@ class Guidance:
         s_ref = self._s_ref
 
         if mode is GuidanceMode.TRANSIT:
-            gap = math.dist(p, self._ref_at(s_ref)[1])
+            if s_ref != self._ref_s:  # _ref_at(s_ref), inlined
+                self._ref_s, self._ref = s_ref, path.locate(s_ref)
+            gap = math.dist(p, self._ref[1])
             w = 2.0 - 2.0 * gap / look  # min(1.0, max(0.0, w))
             w = w if w > 0.0 else 0.0
             pace = w if w < 1.0 else 1.0
             creep = st.creep_speed
             if s_ref < stop_s:
-                v = self._speed_at(s_ref)
+                v = self._speed if s_ref == self._speed_s else self._speed_at(s_ref)
                 speed = (creep if creep > v else v) * pace
                 n = s_ref + speed * dt  # min(n, stop_s)
                 s_ref = stop_s if stop_s < n else n
                 self._s_ref = s_ref
-            k, (hx, hy, hz) = self._ref_at(s_ref)
+                if s_ref != self._ref_s:
+                    self._ref_s, self._ref = s_ref, path.locate(s_ref)
+            k, (hx, hy, hz) = self._ref
             if s_ref < stop_s:  # the carrot's velocity over the coming interval
-                v = self._speed_at(s_ref)
+                v = self._speed if s_ref == self._speed_s else self._speed_at(s_ref)
                 speed = (creep if creep > v else v) * pace
-                dx, dy, dz = path._unit[k] if path._n_live else (0.0, 0.0, 0.0)
+                dx, dy, dz = path._unit[k]  # direction_at(s_ref) (zero rows off live ones)
                 vel_ref = (speed * dx, speed * dy, speed * dz)
             a = s_ref + look  # min(a, stop_s)
             ax, ay, _ = path.point_at(stop_s if stop_s < a else a)
@@ -456,7 +463,9 @@ class Guidance:
             mode = self.mode = GuidanceMode.TRANSIT
 
         if mode is GuidanceMode.TRANSIT:
-            position_ref = np.array(self._ref_at(s_ref)[1])
+            if s_ref != self._ref_s:  # the carrot after a hold: its point at s_ref
+                self._ref_s, self._ref = s_ref, path.locate(s_ref)
+            position_ref = np.array(self._ref[1])
         else:
             position_ref = stop.position.copy()
 
@@ -470,7 +479,10 @@ class Guidance:
         if (self._progress_t is None or counted or reached is not None or inspected is not None
                 or s_ref > self._progress_s + st.stall_distance):
             self._progress_s, self._progress_t = s_ref, t
-        return GuidanceOutput(
+        # GuidanceOutput(...) without the frozen dataclass's per-field object.__setattr__
+        # (the same instance: it has no __post_init__ and stays frozen)
+        out = _new_output(GuidanceOutput)
+        out.__dict__.update(
             position_ref=position_ref,
             velocity_ref=np.array(vel_ref),
             yaw_ref=yaw_ref,
@@ -483,6 +495,7 @@ class Guidance:
             reached=reached,
             inspected=inspected,
         )
+        return out
 
     def _check_capability(self, t: float) -> None:
         """The carrot's segment against the water velocity at the carrot now (module
