@@ -94,14 +94,19 @@ class CurrentField:
     def velocity_xyz(self, z: float, t: float = 0.0) -> tuple[float, float, float]:
         """:meth:`velocity_at` for one point at height ``z``, in plain floats (hot loops)."""
         f = self.factor(z)
-        v = self.velocity
-        return (f * float(v[0]), f * float(v[1]), f * float(v[2]))
+        vx, vy, vz = np.asarray(self.velocity, dtype=float).tolist()
+        return (f * vx, f * vy, f * vz)
 
     def velocity_at(self, position: ArrayLike, t: float = 0.0) -> np.ndarray:
         """Water velocity at world position(s) ``position`` (..., 3) and time ``t`` (s)."""
         p = np.asarray(position, dtype=float)
         if p.shape[-1:] != (3,):
             raise ValueError(f"position must have shape (..., 3), got {p.shape}")
+        if self.profile == "uniform":
+            # factor 1 everywhere: 1.0 * v is v exactly, so the velocity itself, broadcast
+            out = np.empty(p.shape)
+            out[...] = self.velocity
+            return out
         f = self.factor_at(p[..., 2])
         return f[..., None] * self.velocity
 

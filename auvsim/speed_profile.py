@@ -100,7 +100,8 @@ class Capability:
         return float(max(np.max(f / hi), np.max(f / lo)))
 
     @staticmethod
-    def body(t: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
+    def body(t: Sequence[float] | np.ndarray, w: Sequence[float] | np.ndarray
+             ) -> tuple[float, float, float]:
         """World velocity ``w`` in the level body frame of a vehicle heading along ``t``
         (the whole horizontal part as sway, the weaker axis, on a vertical segment)."""
         hx, hy = float(t[0]), float(t[1])
@@ -113,7 +114,10 @@ class Capability:
 
     def usage_along(self, t: np.ndarray, c: np.ndarray, u: float) -> float:
         """Thrust use at ground speed ``u`` along unit ``t`` in the current ``c``."""
-        return self.usage(self.body(t, u * t - c))
+        tx, ty, tz = np.asarray(t, dtype=float).reshape(3).tolist()
+        cx, cy, cz = np.asarray(c, dtype=float).reshape(3).tolist()
+        # u * t - c in plain floats (the same products and differences as numpy's)
+        return self.usage(self.body((tx, ty, tz), (u * tx - cx, u * ty - cy, u * tz - cz)))
 
     def max_ground_speed(self, t: np.ndarray, c: np.ndarray, u_target: float) -> float:
         """The largest ground speed ``u`` in [0, ``u_target``] along ``t`` with thrust use

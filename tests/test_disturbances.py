@@ -193,3 +193,61 @@ def test_the_record_round_trips_exactly_through_json():
     nominal = RunDisturbance.uniform_current(0.3, 45.0)
     assert nominal.is_nominal and nominal.navigation() is None
     assert not d.is_nominal
+
+
+def test_velocity_at_of_a_uniform_field_is_the_factor_formula_bit_for_bit():
+    """The uniform field's fast path (the velocity itself, broadcast) equals the general
+    ``factor * velocity`` for single points and arrays, and the turbulent field adds the
+    same interpolated sample as its scalar ``velocity_xyz``."""
+    rng = np.random.default_rng(4)
+    v = rng.normal(0.0, 0.3, 3)
+    field_ = CurrentField.uniform(v)
+    for shape in [(3,), (5, 3), (2, 4, 3)]:
+        P = rng.normal(0.0, 20.0, shape)
+        ref = np.ones(shape[:-1])[..., None] * field_.velocity
+        out = field_.velocity_at(P, 1.0)
+        assert out.shape == shape and out.tobytes() == ref.tobytes()
+    turb = TurbulentCurrent.around(field_, rng.normal(0.0, 0.1, (50, 3)), step=0.1)
+    for t in rng.uniform(-1.0, 6.0, 20):
+        p = rng.normal(0.0, 20.0, 3)
+        assert turb.velocity_at(p, t).tolist() == list(turb.velocity_xyz(float(p[2]), t))
+        assert field_.velocity_xyz(float(p[2]), t) == tuple(v.tolist())
+
+
+def test_the_seen_state_is_the_estimate_with_the_heading_error_bit_for_bit():
+    """``seen`` (true heading from the quaternion, the state built directly) equals the
+    estimate of the state's own ``yaw`` with the quaternion turned by the error, and a
+    state class with more fields keeps them (``dataclasses.replace``)."""
+    import dataclasses
+
+    from auvsim.control import VehicleState
+    from auvsim.disturbances import yawed
+
+    rng = np.random.default_rng(5)
+    kw = dict(sigma=0.5, rate_hz=1.0, drift=0.05, heading_sigma_rad=0.02)
+    nav_a = NavigationEstimate(np.random.default_rng(6), **kw)
+    nav_b = NavigationEstimate(np.random.default_rng(6), **kw)
+    for k in range(60):
+        q = rng.normal(0.0, 1.0, 4)
+        s = VehicleState(rng.normal(0.0, 10.0, 3), q, rng.normal(0.0, 0.3, 3),
+                         rng.normal(0.0, 0.1, 3))
+        t = 0.04 * k
+        seen = nav_a.seen(t, s)
+        pos, vel, yaw = nav_b.estimate(t, s.position, s.velocity, s.yaw)
+        assert type(seen) is VehicleState
+        assert seen.position.tobytes() == pos.tobytes()
+        assert seen.velocity.tobytes() == vel.tobytes()
+        assert seen.quaternion.tobytes() == yawed(s.quaternion, yaw - s.yaw).tobytes()
+        assert seen.angular_velocity is s.angular_velocity
+
+    @dataclasses.dataclass(frozen=True)
+    class Tagged:
+        position: np.ndarray
+        quaternion: np.ndarray
+        velocity: np.ndarray
+        angular_velocity: np.ndarray
+        tag: str = "x"
+
+    seen = nav_a.seen(9.0, Tagged(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
+                                  np.zeros(3), "kept"))
+    assert type(seen) is Tagged and seen.tag == "kept"

@@ -60,3 +60,33 @@ def test_heading_is_the_body_x_axis_and_ignores_roll(q, roll):
     mujoco.mju_mulQuat(rolled, u,
                        np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]))
     assert _same_angle(quat_to_yaw(rolled), quat_to_yaw(q), tol=1e-9)
+
+
+def _numpy_scalar_mat(q: np.ndarray) -> np.ndarray:
+    """The long-standing formula on numpy scalars (the reference of the float fast path)."""
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+@settings(deadline=None, max_examples=300)
+@given(quaternions, st.floats(1e-3, 1e3))
+def test_the_float_fast_path_is_the_numpy_formula_bit_for_bit(q, scale):
+    """quat_to_mat on plain floats (the dot product and square root of np.linalg.norm)
+    and quat_to_yaw from two entries give exactly the numpy-scalar formula and
+    ``mat_to_yaw`` of it, also for an unnormalised or strided quaternion and the
+    controller state's heading; the navigation estimate relies on this."""
+    from auvsim.control import VehicleState
+
+    q = scale * np.asarray(q, dtype=float)
+    ref = _numpy_scalar_mat(q)
+    assert quat_to_mat(q).tobytes() == ref.tobytes()
+    assert quat_to_yaw(q) == mat_to_yaw(ref)
+    strided = np.repeat(q, 2)[::2]
+    assert quat_to_mat(strided).tobytes() == ref.tobytes()
+    assert quat_to_yaw(list(q)) == mat_to_yaw(ref)
+    state = VehicleState(np.zeros(3), q, np.zeros(3), np.zeros(3))
+    assert state.yaw == quat_to_yaw(q)

@@ -328,3 +328,56 @@ def test_wrap_angle():
     assert wrap_angle(-math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(0.3) == pytest.approx(0.3)
+
+
+# =======================================================================================
+# the per-update caches
+
+
+def _outputs_bits(o) -> tuple:
+    return (o.position_ref.tobytes(), o.velocity_ref.tobytes(), o.yaw_ref, o.yaw_rate_ref,
+            int(o.mode), o.segment, o.cross_track_error, o.path_s, o.hold_elapsed,
+            o.reached, o.inspected)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_carrot_caches_give_exactly_the_uncached_outputs(seed):
+    """The point, segment and speed remembered for the carrot's last arc length are pure
+    functions of it: a guidance whose caches are emptied before every update gives the
+    same outputs bit for bit, over a noisy follower that lags, holds and turns."""
+    rng = np.random.default_rng(seed)
+    W = np.array([[0.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 6.0, -6.0],
+                  [2.0, 9.0, -6.0], [0.0, 0.0, -5.0]])
+    cages = np.array([[8.0, -4.0, -5.0], [0.0, 12.0, -6.0]])
+    cur = CurrentField.uniform((0.05, -0.03, 0.0))
+    kw = dict(settings=GuidanceSettings(hold_time=1.0), current=cur)
+    a, b = (Guidance(W, [1, 4], look_at=cages, **kw) for _ in range(2))
+    p, v, psi = W[0].copy(), np.zeros(3), a._initial_yaw
+    n = 0
+    for k in range(12000):
+        b._ref_s = b._speed_s = math.nan
+        oa = a.update(k * DT, p, v, psi)
+        ob = b.update(k * DT, p, v, psi)
+        assert _outputs_bits(oa) == _outputs_bits(ob)
+        n += oa.mode == GuidanceMode.HOLD
+        if a.done:
+            break
+        lag = rng.random() < 0.2  # now and then the vehicle stays put
+        if not lag:
+            p = oa.position_ref + rng.normal(0.0, 0.05, 3)
+            v = oa.velocity_ref + rng.normal(0.0, 0.02, 3)
+            psi = oa.yaw_ref + rng.normal(0.0, 0.05)
+    assert a.done and a.inspected_count == 2 and n > 0
+
+
+def test_the_scalar_speed_is_the_vectorized_profile_bit_for_bit():
+    """``SpeedProfile.speed`` (plain floats per segment) equals ``speed_at`` (numpy) at
+    random arc lengths, the vertices and past both ends."""
+    W = np.array([[0.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 6.0, -6.0],
+                  [2.0, 9.0, -6.0], [0.0, 0.0, -5.0]])
+    g = Guidance(W, [1, 3], current=CurrentField.uniform((0.2, 0.1, 0.0)))
+    prof = g.profile
+    s = np.concatenate([np.random.default_rng(3).uniform(-2.0, g.length + 2.0, 500),
+                        prof.path.s_vertex])
+    vec = prof.speed_at(s)
+    assert [prof.speed(float(x)) for x in s] == vec.tolist()

@@ -266,3 +266,15 @@ def test_a_time_varying_current_beyond_the_vehicle_is_named_after_ten_seconds(ve
     # checks once a second; the first failing one at t = 5 s, the verdict 10 s later
     assert found is not None and 5.0 + CAPABILITY_TIME_S <= found < 5.0 + CAPABILITY_TIME_S + 1.1
     assert g.exceeded.segment == 0 and g.exceeded.required == pytest.approx(1.0 + CREEP)
+
+
+def test_thrust_use_along_a_leg_is_the_array_formula_bit_for_bit(vehicle):
+    """``usage_along`` (``u t - c`` in plain floats) equals ``usage(body(t, u t - c))``
+    on numpy arrays, over random directions, currents and speeds."""
+    cap = vehicle[2]
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        t = rng.normal(0.0, 1.0, 3)
+        t /= np.linalg.norm(t)
+        c, u = rng.normal(0.0, 0.4, 3), float(rng.uniform(0.0, 1.0))
+        assert cap.usage_along(t, c, u) == cap.usage(cap.body(t, u * t - c))

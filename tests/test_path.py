@@ -90,3 +90,44 @@ def test_point_segment_distance_broadcasts_and_handles_a_degenerate_segment():
     d = point_segment_distance(P[:, None, :], [[0.0, 0.0, 0.0]], [[4.0, 0.0, 0.0]])
     np.testing.assert_allclose(d[:, 0], [1.0, math.hypot(1.0, 2.0)])
     assert point_segment_distance([3.0, 4.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]) == 5.0
+
+
+arc = st.floats(-5.0, 400.0, allow_nan=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(points, min_size=1, max_size=6), st.lists(st.integers(0, 5), max_size=3),
+       st.lists(arc, min_size=1, max_size=6), points)
+def test_scalar_lookups_are_the_vectorized_ones_bit_for_bit(waypoints, repeats, ss, q):
+    """The per-step scalar methods (plain floats on per-segment tuples) give exactly the
+    numpy formulas: segment, point and direction at arc length s (also at vertices, past
+    the ends and on repeated waypoints), ``locate`` = both at once, and ``project`` = the
+    first nearest of ``segment_distance`` over the window's live segments."""
+    for i in sorted(repeats, reverse=True):  # zero-length segments
+        if i < len(waypoints):
+            waypoints.insert(i, waypoints[i])
+    path = Path(waypoints)
+    ss = [*ss, *path._s]  # every vertex too
+    if not path.has_live_segment:
+        for s in ss:
+            assert path.locate(s) == (0, path.point_at(s)) == (0, path._W[0])
+        return
+    for s in ss:
+        sc = min(max(s, 0.0), path.length)
+        k = int(path.segments_at(sc))
+        ref = path.waypoints[k] + (sc - path.s_vertex[k]) * path.unit[k]
+        assert path.segment_at(sc) == k
+        assert path.point_at(s) == tuple(ref.tolist())
+        assert path.locate(s) == (k, path.point_at(s))
+        assert path.direction_at(s) == tuple(path.unit[k].tolist())
+    lo, hi = sorted(ss[:2])
+    s_p, d_p, k_p = path.project(q, lo, hi)
+    j0 = int(np.searchsorted(path.s_vertex[path.live + 1], lo - 1e-9, side="left"))
+    j1 = int(np.searchsorted(path.s_vertex[path.live], hi + 1e-9, side="right")) - 1
+    window = list(path.live[j0 : j1 + 1]) or [path.segment_at(lo)]
+    best = (math.inf, 0.0, int(window[0]))
+    for k in window:
+        t, d = path.segment_distance(int(k), q)
+        if d < best[0]:
+            best = (d, path._s[k] + t * path._len[k], int(k))
+    assert (d_p, s_p, k_p) == best
