@@ -4,8 +4,10 @@ The one home of auvsim's quaternion maths. Quaternions are MuJoCo's ``(w, x, y, 
 body to world; the heading (yaw) is the angle of the body x axis about world z, from
 world +x. MuJoCo's ``mju_quat2Mat`` gives the same matrix only up to rounding (it does
 not normalise and sums the squares in another order), and flights stay bit-identical,
-so these are plain numpy with the controller's long-standing arithmetic. (The
-hydrodynamics hot loop keeps its own scalar rotation.)
+so these keep the controller's long-standing arithmetic: numpy's norm (the same dot
+product and square root), then the matrix entries in plain floats, the same operations
+in the same order as on numpy scalars. (The hydrodynamics hot loop keeps its own scalar
+rotation.)
 """
 
 from __future__ import annotations

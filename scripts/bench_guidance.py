@@ -7,8 +7,10 @@ navigation estimate (``NavigationEstimate.seen``, envelope runs only) and
 - ``fly_us``: ``stage_s["guidance"] / updates`` of one whole flight (the stage inside
   the loop, as the bench sees it);
 - ``replay_us``: the same stage replayed alone on the flight's recorded vehicle states
-  (``qpos``/``qvel`` at each update), fresh guidance and navigation each repeat, best of
-  ``--repeat``: less noise from the other stages and the shared machine.
+  (``qpos``/``qvel`` and the time at each update), fresh guidance and navigation each
+  repeat, best of ``--repeat``: less noise from the other stages;
+- ``replay_cpu_us``: that replay in process CPU time (``time.process_time``), which
+  leaves out the time other processes hold the shared cores.
 
 The replay also digests every guidance output (reference, heading, mode, segment,
 cross-track error, arc length, hold time), so the two trees are shown to agree bit for
@@ -36,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parents[1]
+KEYS = ("fly_us", "replay_us", "replay_cpu_us")
 
 
 def _child(time_limit: float, env_run: int, repeat: int) -> dict[str, Any]:
@@ -70,20 +73,21 @@ def _child(time_limit: float, env_run: int, repeat: int) -> dict[str, Any]:
             cls.from_qpos_qvel = orig  # type: ignore[method-assign]
         fly_us = log.stage_s["guidance"] / log.updates * 1e6
         guidance = fl.guidance
-        best = float("inf")
+        best = best_cpu = float("inf")
         digest = ""
         for _ in range(repeat):
             guidance.reset()
             nav = None if dist is None else dist.navigation()
             outs = []
-            clock = time.perf_counter
-            t0 = clock()
+            clock, cpu = time.perf_counter, time.process_time
+            t0, c0 = clock(), cpu()
             for t, q, v in rows:
                 state = cls.from_qpos_qvel(q, v)
                 if nav is not None:
                     state = nav.seen(t, state)
                 outs.append(guidance.update(t, state.position, state.velocity, state.yaw))
             best = min(best, clock() - t0)
+            best_cpu = min(best_cpu, cpu() - c0)
             h = hashlib.sha256()
             for g in outs:
                 h.update(np.asarray(g.position_ref, dtype=float).tobytes())
@@ -95,6 +99,7 @@ def _child(time_limit: float, env_run: int, repeat: int) -> dict[str, Any]:
             digest = h.hexdigest()[:16]
         out[name] = {"updates": log.updates, "status": log.status,
                      "fly_us": fly_us, "replay_us": best / len(rows) * 1e6,
+                     "replay_cpu_us": best_cpu / len(rows) * 1e6,
                      "replay_updates": len(rows), "digest": digest}
     return out
 
@@ -130,15 +135,16 @@ def main(argv: list[str] | None = None) -> int:
             res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
             rounds[label].append(json.loads(res.stdout.strip().splitlines()[-1]))
             print(f"round {r} {label}: " + ", ".join(
-                f"{k} fly {v['fly_us']:.1f} replay {v['replay_us']:.1f} us"
+                f"{k} fly {v['fly_us']:.1f} replay {v['replay_us']:.1f} "
+                f"cpu {v['replay_cpu_us']:.1f} us"
                 for k, v in rounds[label][-1].items()), flush=True)
     summary: dict[str, Any] = {}
     for case in rounds["base"][0]:
         row: dict[str, Any] = {}
         for label in trees:
-            for key in ("fly_us", "replay_us"):
+            for key in KEYS:
                 row[f"{key}_{label}"] = statistics.median(x[case][key] for x in rounds[label])
-        for key in ("fly_us", "replay_us"):
+        for key in KEYS:
             row[f"{key}_this_over_base"] = row[f"{key}_this"] / row[f"{key}_base"]
         digests = {x[case]["digest"] for lab in trees for x in rounds[lab]}
         row["outputs_identical"] = len(digests) == 1
@@ -147,7 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     for case, row in summary.items():
         print(f"{case}: fly {row['fly_us_base']:.1f} -> {row['fly_us_this']:.1f} us "
               f"({row['fly_us_this_over_base']:.3f}), replay {row['replay_us_base']:.1f} -> "
-              f"{row['replay_us_this']:.1f} us ({row['replay_us_this_over_base']:.3f}), "
+              f"{row['replay_us_this']:.1f} us ({row['replay_us_this_over_base']:.3f}), cpu "
+              f"{row['replay_cpu_us_base']:.1f} -> {row['replay_cpu_us_this']:.1f} us "
+              f"({row['replay_cpu_us_this_over_base']:.3f}), "
               f"identical {row['outputs_identical']}")
     doc = {"command": "python scripts/bench_guidance.py " + " ".join(
                sys.argv[1:] if argv is None else argv),
