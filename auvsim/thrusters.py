@@ -30,6 +30,8 @@ taken at the thrust the rotor actually makes.
 
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -51,6 +53,7 @@ __all__ = [
 KGF = 9.80665  # N per kilogram-force
 NEUTRAL_PWM = 1500.0  # µs
 TABLE_FILE = "t200_performance.csv"
+SMALL = 32  # inputs up to this many thrusts take the per-element float path (8 per update)
 
 
 def _frozen(a: Any) -> np.ndarray:
@@ -94,6 +97,105 @@ def _half(pwm: np.ndarray, thrust: np.ndarray, sign: float) -> _Half:
     return _Half(_frozen(keep_p), _frozen(keep_f), edge)
 
 
+class _Table1:
+    """One piecewise-linear table as float lists, for :func:`_interp1`."""
+
+    def __init__(self, xp: np.ndarray, fp: np.ndarray) -> None:
+        self.xp: list[float] = np.asarray(xp, dtype=float).tolist()
+        self.fp: list[float] = np.asarray(fp, dtype=float).tolist()
+        x, f = self.xp, self.fp
+        self.slopes = [(f[j + 1] - f[j]) / (x[j + 1] - x[j]) for j in range(len(x) - 1)]
+        self.last = len(x) - 1
+
+
+def _interp1(x: float, t: _Table1) -> float:
+    """``np.interp(x, t.xp, t.fp)`` for one float, with numpy's own arithmetic.
+
+    numpy's ``arr_interp`` (``numpy/_core/src/multiarray/compiled_base.c``): ends held,
+    a grid point gives its own value, else ``slope * (x - xp[j]) + fp[j]`` with
+    ``slope = (fp[j+1] - fp[j]) / (xp[j+1] - xp[j])``, retried from the right end of the
+    interval if that is NaN. The same operations in the same order, so the same bits.
+    """
+    xp, fp = t.xp, t.fp
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[-1]:
+        return fp[-1]
+    j = bisect.bisect_right(xp, x) - 1
+    if j == t.last:
+        return fp[j]
+    if xp[j] == x:
+        return fp[j]
+    slope = t.slopes[j]
+    r = slope * (x - xp[j]) + fp[j]
+    if r != r:
+        r = slope * (x - xp[j + 1]) + fp[j + 1]
+        if r != r and fp[j] == fp[j + 1]:
+            r = fp[j]
+    return r
+
+
+class _Lookup:
+    """A curve's tables as floats: :meth:`ThrusterCurve.thrust`, :meth:`~ThrusterCurve.pwm_for`
+    and :meth:`~ThrusterCurve.current_at` for one float each, with the arithmetic of
+    their array forms (the same operations in the same order, so the same bits)."""
+
+    def __init__(self, curve: ThrusterCurve) -> None:
+        tables = []
+        for half, sign in ((curve.forward, 1.0), (curve.reverse, -1.0)):
+            offset = sign * (half.pwm - NEUTRAL_PWM)
+            edge = sign * (half.edge_pwm - NEUTRAL_PWM)
+            start = sign * (float(half.pwm[0]) - NEUTRAL_PWM)
+            tables.append((0.5 * (edge + start), 0.5 * half.min_thrust,
+                           _Table1(offset, half.thrust), _Table1(half.thrust, offset)))
+        (self.f_on, self.f_cmd, self.f_by_pwm, self.f_by_thrust), \
+            (self.r_on, self.r_cmd, self.r_by_pwm, self.r_by_thrust) = tables
+        self.current = _Table1(curve.pwm, curve.current)
+
+    def _on(self, p: float) -> float:
+        """+1 (forward) or -1 (reverse) where the ESC makes thrust at ``p``, else 0."""
+        d = p - NEUTRAL_PWM  # sign * (p - NEUTRAL_PWM), sign +1
+        if d >= self.f_on and d > 0:
+            return 1.0
+        d = -1.0 * (p - NEUTRAL_PWM)
+        if d >= self.r_on and d > 0:
+            return -1.0
+        return 0.0
+
+    def thrust(self, p: float) -> float:
+        # the halves exclude each other (d > 0 on one side only), so the first one on wins
+        d = p - NEUTRAL_PWM
+        if d >= self.f_on and d > 0:
+            return _interp1(d, self.f_by_pwm)  # 1.0 * f
+        d = -1.0 * (p - NEUTRAL_PWM)
+        if d >= self.r_on and d > 0:
+            return -1.0 * _interp1(d, self.r_by_pwm)
+        return 0.0
+
+    def pwm_for(self, f: float) -> float:
+        if f >= self.f_cmd:  # mag = 1.0 * f
+            return NEUTRAL_PWM + _interp1(f, self.f_by_thrust)
+        mag = -1.0 * f
+        if mag >= self.r_cmd:
+            return NEUTRAL_PWM + -1.0 * _interp1(mag, self.r_by_thrust)
+        return NEUTRAL_PWM
+
+    def current_at(self, p: float) -> float:
+        # thrust(p) == 0 exactly where no half is on: each half's thrusts are > 0 and
+        # increasing (:func:`_half`), so its interpolation is >= its first sample
+        cur = _interp1(p, self.current)
+        return cur if self._on(p) else 0.0
+
+
+def _small(a: Any) -> list[float] | None:
+    """The floats of ``a`` when it is a short 1-d float64 array (the per-update case)."""
+    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64 and a.size <= SMALL:
+        return a.tolist()
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class ThrusterCurve:
     """One T200 at one supply voltage (module docstring): thrust, current, inverse."""
@@ -117,6 +219,10 @@ class ThrusterCurve:
 
     def thrust(self, pwm: np.ndarray | float) -> np.ndarray:
         """Thrust (N) the ESC makes at ``pwm`` (µs), with the dead-band's steps."""
+        few = _small(pwm)
+        if few is not None:
+            thrust = self._lookup.thrust
+            return np.array([thrust(x) for x in few])
         p = np.asarray(pwm, dtype=float)
         out = np.zeros_like(p)
         for half, sign in ((self.forward, 1.0), (self.reverse, -1.0)):
@@ -135,6 +241,10 @@ class ThrusterCurve:
         below half the first sample's thrust it is neutral (1500 µs, no thrust), between
         half and the first sample it is that sample's PWM.
         """
+        few = _small(thrust)
+        if few is not None:
+            pwm_for = self._lookup.pwm_for
+            return np.array([pwm_for(x) for x in few])
         f = np.asarray(thrust, dtype=float)
         out = np.full_like(f, NEUTRAL_PWM)
         for half, sign in ((self.forward, 1.0), (self.reverse, -1.0)):
@@ -147,14 +257,37 @@ class ThrusterCurve:
         """The thrust (N) a command of ``thrust`` gets through the PWM: ``thrust(pwm_for)``."""
         return self.thrust(self.pwm_for(thrust))
 
+    def command(self, thrust: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """``(pwm_for(thrust), delivered(thrust))``: the ESC commands (µs) for ``thrust``
+        (N) and the thrust they make, in one pass (the allocator's, every update)."""
+        few = _small(thrust)
+        if few is None:
+            pwm = self.pwm_for(thrust)
+            return pwm, self.thrust(pwm)
+        lk = self._lookup
+        pwm_list = [lk.pwm_for(x) for x in few]
+        return np.array(pwm_list), np.array([lk.thrust(p) for p in pwm_list])
+
+    @functools.cached_property
+    def _lookup(self) -> _Lookup:
+        return _Lookup(self)
+
     def current_at(self, pwm: np.ndarray | float) -> np.ndarray:
         """Current (A) drawn at ``pwm`` (µs): the published samples, linear between."""
+        few = _small(pwm)
+        if few is not None:
+            current_at = self._lookup.current_at
+            return np.array([current_at(x) for x in few])
         p = np.asarray(pwm, dtype=float)
         cur = np.interp(p, self.pwm, self.current)
         return np.where(self.thrust(p) == 0.0, 0.0, cur)
 
     def current_for_thrust(self, thrust: np.ndarray | float) -> np.ndarray:
         """Current (A) of the PWM that makes ``thrust`` (N)."""
+        few = _small(thrust)
+        if few is not None:
+            lk = self._lookup
+            return np.array([lk.current_at(lk.pwm_for(x)) for x in few])
         return self.current_at(self.pwm_for(thrust))
 
     def power(self, thrust: np.ndarray | float) -> np.ndarray:

@@ -79,7 +79,13 @@ class ThrustAllocator:
 
     def allocate(self, wrench: np.ndarray) -> ThrustAllocation:
         """Thrusts for one body wrench (6,)."""
-        w = np.asarray(wrench, dtype=float).reshape(6)
+        return ThrustAllocation(*self.solve(wrench))
+
+    def solve(self, wrench: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+        """:meth:`allocate` as a plain tuple ``(thrust, wrench, scale, pwm)`` (hot loops)."""
+        w = wrench if type(wrench) is np.ndarray and wrench.shape == (6,) \
+            and wrench.dtype == np.float64 else np.asarray(wrench, dtype=float).reshape(6)
         u = self.pinv @ w
         lo, hi = self.limits
         s = 1.0
@@ -91,10 +97,9 @@ class ThrustAllocator:
         if s < 1.0:
             u = u * s
         if self.curve is None:
-            return ThrustAllocation(u, self.B @ u, s)
-        pwm = self.curve.pwm_for(u)
-        u = self.curve.thrust(pwm)
-        return ThrustAllocation(u, self.B @ u, s, pwm)
+            return u, self.B @ u, s, None
+        pwm, u = self.curve.command(u)
+        return u, self.B @ u, s, pwm
 
     def allocate_many(self, wrenches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Thrusts (n, 8) and scales (n,) for a batch of wrenches (n, 6)."""

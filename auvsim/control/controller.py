@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -146,6 +147,12 @@ class Controller:
         self._dq = np.array([m.quadratic_damping for m in self.models])
         self._buoy = _net_buoyancy(params)
         self._mass = [m.inertia for m in self.models[:2]]
+        self._dl_f: list[float] = self._dl.tolist()
+        self._dq_f: list[float] = self._dq.tolist()
+        # a uniform field's velocity_at is the same three numbers everywhere, always
+        self._water_fixed: list[float] | None = (
+            current.velocity_at(np.zeros(3), 0.0).tolist()
+            if type(current) is CurrentField and current.is_uniform else None)
         self.pid = PID(self.design.gains(np.zeros(4)), self.period, lower=lim[:, 0],
                        upper=lim[:, 1], anti_windup=anti_windup)
         self.reset()
@@ -163,7 +170,7 @@ class Controller:
         """The horizontal water velocity (world, m/s) learned on top of ``current``."""
         return np.array([self._c_hat[0], self._c_hat[1], 0.0])
 
-    def _learn_current(self, c: float, s: float, applied: np.ndarray,
+    def _learn_current(self, c: float, s: float, applied: Sequence[float],
                        v: tuple[float, float], base: tuple[float, float]) -> None:
         """Low-pass the horizontal current that explains the applied force.
 
@@ -199,7 +206,11 @@ class Controller:
 
     def _water(self, position: np.ndarray, t: float) -> list[float]:
         c = self._current
-        return [0.0, 0.0, 0.0] if c is None else c.velocity_at(position, t).tolist()
+        if c is None:
+            return [0.0, 0.0, 0.0]
+        if self._water_fixed is not None:
+            return self._water_fixed
+        return c.velocity_at(position, t).tolist()
 
     def update(self, t: float, state: VehicleState, ref: GuidanceOutput) -> ControlOutput:
         """Thrust commands at time ``t`` (s) for the reference ``ref``."""
@@ -229,26 +240,33 @@ class Controller:
         ve_l = level(ux - vx, uy - vy, uz - vz)
         vr_l = level(ux - wx, uy - wy, uz - wz)  # reference through the water
         vm_l = level(vx - wx, vy - wy, vz - wz)  # measured through the water
-        e = np.array([*e_l, wrap_angle(ref.yaw_ref - yaw)])
-        rate_e = np.array([*ve_l, ref.yaw_rate_ref - r])
-        ref_speed = np.array([*vr_l, ref.yaw_rate_ref])
-        meas_speed = np.array([*vm_l, r])
-        sched = np.minimum(np.abs(ref_speed), np.abs(meas_speed)) if self.schedule \
-            else np.zeros(4)
-        self.pid.gains = self.design.gains(sched)
-        ff = self._dl * ref_speed + self._dq * np.abs(ref_speed) * ref_speed
+        # per axis (surge, sway, heave, yaw), in floats: numpy's elementwise arithmetic
+        yr_ref = float(ref.yaw_rate_ref)
+        e = [*e_l, wrap_angle(ref.yaw_ref - yaw)]
+        rate_e = [*ve_l, yr_ref - r]
+        ref_speed = [*vr_l, yr_ref]
+        meas_speed = [*vm_l, r]
+        if self.schedule:  # np.minimum(|ref|, |meas|), NaN kept
+            pairs = ((abs(x), abs(y)) for x, y in zip(ref_speed, meas_speed, strict=True))
+            sched = [a if (a <= b or a != a) else b for a, b in pairs]
+        else:
+            sched = [0.0, 0.0, 0.0, 0.0]
+        self.pid.schedule(*self.design.scheduled(sched))
+        ff = [dl * x + dq * abs(x) * x
+              for dl, dq, x in zip(self._dl_f, self._dq_f, ref_speed, strict=True)]
         ff[2] -= self._buoy
-        u = self.pid.compute(e, rate_e, ff)
-        fx, fy, fz = u[:3].tolist()
-        force_b = R.T @ np.array([c * fx - s * fy, s * fx + c * fy, fz])
+        u = self.pid.compute_floats(e, rate_e, ff)
+        fx, fy, fz = u[0], u[1], u[2]
+        force_b = (R.T @ np.array([c * fx - s * fy, s * fx + c * fy, fz])).tolist()
         # yaw moment about body z; roll and pitch are left to the righting moment
         wrench = np.array([force_b[0], force_b[1], force_b[2], 0.0, 0.0, u[3]])
-        alloc = self.allocator.allocate(wrench)
-        self.pid.commit(alloc.scale * u)
+        thrust, applied_w, scale, _ = self.allocator.solve(wrench)
+        applied = [scale * x for x in u]
+        self.pid.commit_floats(applied)
         if self.estimate_current:
-            self._learn_current(c, s, alloc.scale * u, (vx, vy), (bx, by))
-        self.last = ControlOutput(alloc.thrust, wrench, alloc.wrench, alloc.scale, u,
-                                  sched, float(t))
+            self._learn_current(c, s, applied, (vx, vy), (bx, by))
+        self.last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
+                                  np.array(sched), float(t))
         return self.last
 
 

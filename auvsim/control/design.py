@@ -324,28 +324,37 @@ class GainDesign:
 
     @functools.cached_property
     def _schedule(self) -> tuple[tuple[list[float], list[list[float]]], ...]:
-        return tuple(([p.speed for p in a.points],
-                      [[p.kp, p.ki, p.kd] for p in a.points]) for a in self.axes)
+        return tuple(([float(p.speed) for p in a.points],
+                      [[float(p.kp), float(p.ki), float(p.kd)] for p in a.points])
+                     for a in self.axes)
 
     def gains(self, speeds: np.ndarray) -> PIDGains:
         """Scheduled gains (4 axes) at through-water speeds (m/s) and yaw rate (rad/s).
 
         Linear interpolation in ``|speed|``, held beyond the last point; the same
-        numbers as :meth:`AxisDesign.gains_at`, with a scalar fast path for the
-        controller's inner loop.
+        numbers as :meth:`AxisDesign.gains_at`, through :meth:`scheduled`.
         """
-        out = np.empty((3, len(self.axes)))
-        for i, (grid, table) in enumerate(self._schedule):
-            u = abs(float(speeds[i]))
+        kp, ki, kd = self.scheduled([float(speeds[i]) for i in range(len(self.axes))])
+        return PIDGains(np.array(kp), np.array(ki), np.array(kd), self._tf)
+
+    def scheduled(self, speeds: list[float]) -> tuple[list[float], list[float], list[float]]:
+        """:meth:`gains` as three lists of floats (Kp, Ki, Kd; one per axis), the
+        controller's inner loop: linear in ``|speed|`` between the schedule points."""
+        kp, ki, kd = [], [], []
+        for (grid, table), speed in zip(self._schedule, speeds, strict=True):
+            u = abs(speed)
             j = bisect.bisect_right(grid, u) - 1
             if j >= len(grid) - 1:
-                out[:, i] = table[-1]
+                p, i, d = table[-1]
             else:
                 w = (u - grid[j]) / (grid[j + 1] - grid[j])
                 lo, hi = table[j], table[j + 1]
-                out[:, i] = (lo[0] + w * (hi[0] - lo[0]), lo[1] + w * (hi[1] - lo[1]),
-                             lo[2] + w * (hi[2] - lo[2]))
-        return PIDGains(out[0], out[1], out[2], self._tf)
+                p, i, d = (lo[0] + w * (hi[0] - lo[0]), lo[1] + w * (hi[1] - lo[1]),
+                           lo[2] + w * (hi[2] - lo[2]))
+            kp.append(p)
+            ki.append(i)
+            kd.append(d)
+        return kp, ki, kd
 
     @functools.cached_property
     def _tf(self) -> np.ndarray:

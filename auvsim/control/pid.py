@@ -30,6 +30,12 @@ class PIDGains:
 ANTI_WINDUP = ("back-calculation", "clamping", "none")
 
 
+def _floats(a: np.ndarray) -> list[float]:
+    """The entries of a float array as a list of Python floats (the same values)."""
+    out: list[float] = a.ravel().tolist()
+    return out
+
+
 def _tracking_gain(g: PIDGains, dt: float) -> np.ndarray:
     """dt / Tt of back-calculation, Tt = sqrt(Ti Td) = sqrt(Kd / Ki), or Ti = Kp / Ki
     without D; 0 without I; at most 1 (a one-sample reset)."""
@@ -38,6 +44,18 @@ def _tracking_gain(g: PIDGains, dt: float) -> np.ndarray:
     r_p = np.divide(ki, kp, out=np.full(np.shape(ki), np.inf), where=kp > 0)
     k = np.where(kd > 0, dt * np.sqrt(r_d), dt * r_p)
     return np.where(ki > 0, np.minimum(k, 1.0), 0.0)
+
+
+def _tracking_gain1(kp: float, ki: float, kd: float, dt: float) -> float:
+    """:func:`_tracking_gain` of one axis, in floats (the same operations)."""
+    if not ki > 0:
+        return 0.0
+    if kd > 0:
+        r_d = ki / kd
+        k = dt * (math.sqrt(r_d) if r_d >= 0 else math.nan)
+    else:
+        k = dt * (ki / kp if kp > 0 else math.inf)
+    return 1.0 if k > 1.0 else k  # np.minimum(k, 1.0), NaN kept
 
 
 class PID:
@@ -57,6 +75,9 @@ class PID:
 
     :meth:`update` is one sample; a controller that learns the applied output only after
     thrust allocation calls :meth:`compute` then :meth:`commit` with it.
+    :meth:`schedule`, :meth:`compute_floats` and :meth:`commit_floats` are the same
+    sample on lists of Python floats, with the same operations in the same order (so
+    the same bits), for the controller's inner loop.
     """
 
     def __init__(self, gains: PIDGains, dt: float, *, lower: np.ndarray | float = -np.inf,
@@ -66,6 +87,9 @@ class PID:
             raise ValueError("PID sample time dt must be > 0")
         if anti_windup not in ANTI_WINDUP:
             raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
+        self._gains: PIDGains | None = None
+        self._tf: np.ndarray = gains.tf
+        self._scheduled: tuple[list[float], list[float], list[float]] = ([], [], [])
         self.gains = gains
         self.dt = float(dt)
         n = np.shape(gains.kp)
@@ -73,47 +97,111 @@ class PID:
         self.upper = np.broadcast_to(np.asarray(upper, dtype=float), n).copy()
         if np.any(self.lower >= self.upper):
             raise ValueError("PID output limits need lower < upper on every axis")
+        self._lower, self._upper = _floats(self.lower), _floats(self.upper)  # fixed limits
         self.anti_windup = anti_windup
         self._tf_seen: np.ndarray | None = None
         self._alpha = np.ones(n)
+        self._alpha_floats = _floats(self._alpha)
         self.reset()
+
+    @property
+    def gains(self) -> PIDGains:
+        """The gains in use (set directly, or by :meth:`schedule`)."""
+        g = self._gains
+        if g is None:
+            kp, ki, kd = self._scheduled
+            g = self._gains = PIDGains(np.array(kp), np.array(ki), np.array(kd), self._tf)
+        return g
+
+    @gains.setter
+    def gains(self, gains: PIDGains) -> None:
+        self._gains = gains
+        self._tf = gains.tf
+        self._scheduled = (_floats(gains.kp), _floats(gains.ki), _floats(gains.kd))
+
+    def schedule(self, kp: list[float], ki: list[float], kd: list[float]) -> None:
+        """Set Kp, Ki and Kd (one float per axis), keeping the filter time constants."""
+        self._gains = None
+        self._scheduled = (kp, ki, kd)
+
+    def _alpha_of(self, tf: np.ndarray) -> list[float]:
+        """The derivative filter's ``a = exp(-dt/Tf)``, recomputed when ``Tf`` changes."""
+        if tf is not self._tf_seen:
+            self._alpha = np.exp(-self.dt / np.asarray(tf, dtype=float))
+            self._alpha_floats = _floats(self._alpha)
+            self._tf_seen = tf
+        return self._alpha_floats
 
     def reset(self) -> None:
         n = np.shape(self.gains.kp)
         self.integral = np.zeros(n)
         self.filtered_rate = np.zeros(n)
         self._prev_measurement: np.ndarray | None = None
-        self._e = np.zeros(n)
-        self._v = np.zeros(n)
-        self._u = np.zeros(n)
+        self._e: np.ndarray | list[float] = np.zeros(n)
+        self._v: np.ndarray | list[float] = np.zeros(n)
+        self._u: np.ndarray | list[float] = np.zeros(n)
 
     def compute(self, error: np.ndarray, rate_error: np.ndarray,
                 feedforward: np.ndarray | float = 0.0) -> np.ndarray:
         """Output for this sample (clipped to the limits); updates the derivative filter."""
         g = self.gains
-        if g.tf is not self._tf_seen:
-            self._alpha = np.exp(-self.dt / np.asarray(g.tf, dtype=float))
-            self._tf_seen = g.tf
+        self._alpha_of(g.tf)
         a = self._alpha
         self.filtered_rate = a * self.filtered_rate + (1.0 - a) * np.asarray(rate_error, float)
         e = np.asarray(error, dtype=float)
         v = feedforward + g.kp * e + self.integral + g.kd * self.filtered_rate
-        self._e, self._v = e, v
-        self._u = np.clip(v, self.lower, self.upper)
-        return self._u
+        u = np.clip(v, self.lower, self.upper)
+        self._e, self._v, self._u = e, v, u
+        return u
 
     def commit(self, applied: np.ndarray | None = None) -> None:
         """Integrate this sample's error given the output actually applied."""
         g = self.gains
-        u = self._u if applied is None else np.asarray(applied, dtype=float)
-        inc = self.dt * g.ki * self._e
+        u = np.asarray(self._u if applied is None else applied, dtype=float)
+        e, v = np.asarray(self._e, dtype=float), np.asarray(self._v, dtype=float)
+        inc = self.dt * g.ki * e
         if self.anti_windup == "back-calculation":
-            self.integral = self.integral + inc + _tracking_gain(g, self.dt) * (u - self._v)
+            self.integral = self.integral + inc + _tracking_gain(g, self.dt) * (u - v)
         elif self.anti_windup == "clamping":
-            pushing = (self._v - u) * self._e > 0
+            pushing = (v - u) * e > 0
             self.integral = self.integral + np.where(pushing, 0.0, inc)
         else:
             self.integral = self.integral + inc
+
+    def compute_floats(self, error: list[float], rate_error: list[float],
+                       feedforward: list[float]) -> list[float]:
+        """:meth:`compute` on lists of floats (one per axis), returning a list."""
+        kp, _, kd = self._scheduled
+        a = self._alpha_of(self._tf)
+        fr = [ai * xi + (1.0 - ai) * ri
+              for ai, xi, ri in zip(a, _floats(self.filtered_rate), rate_error, strict=True)]
+        self.filtered_rate = np.array(fr)
+        v = [f + p * e + i + d * x for f, p, e, i, d, x in
+             zip(feedforward, kp, error, _floats(self.integral), kd, fr, strict=True)]
+        u: list[float] = []
+        for vi, lo, hi in zip(v, self._lower, self._upper, strict=True):
+            m = vi if (vi != vi or vi > lo) else lo  # np.clip: max then min, NaN kept
+            u.append(m if (m != m or m < hi) else hi)
+        self._e, self._v, self._u = error, v, u
+        return u
+
+    def commit_floats(self, applied: list[float]) -> None:
+        """:meth:`commit` with the applied output as a list of floats."""
+        kp, ki, kd = self._scheduled
+        dt, e, v = self.dt, self._e, self._v
+        integral = _floats(self.integral)
+        out: list[float] = []
+        if self.anti_windup == "back-calculation":
+            for n in range(len(integral)):
+                tt = _tracking_gain1(kp[n], ki[n], kd[n], dt)
+                out.append(integral[n] + dt * ki[n] * e[n] + tt * (applied[n] - v[n]))
+        elif self.anti_windup == "clamping":
+            for n in range(len(integral)):
+                pushing = (v[n] - applied[n]) * e[n] > 0
+                out.append(integral[n] + (0.0 if pushing else dt * ki[n] * e[n]))
+        else:
+            out = [i + dt * k * x for i, k, x in zip(integral, ki, e, strict=True)]
+        self.integral = np.array(out)
 
     def step(self, error: np.ndarray, rate_error: np.ndarray,
              feedforward: np.ndarray | float = 0.0) -> np.ndarray:
