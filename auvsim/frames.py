@@ -19,7 +19,7 @@ __all__ = ["mat_to_yaw", "quat_to_mat", "quat_to_yaw", "yaw_to_quat"]
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Body-to-world rotation matrix (3, 3) of a quaternion ``(w, x, y, z)``, normalised first."""
-    w, x, y, z = q / np.linalg.norm(q)
+    w, x, y, z = (q / np.linalg.norm(q)).tolist()  # floats: the same products, faster
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

@@ -97,38 +97,36 @@ def _half(pwm: np.ndarray, thrust: np.ndarray, sign: float) -> _Half:
     return _Half(_frozen(keep_p), _frozen(keep_f), edge)
 
 
-class _Table1:
+_Table = tuple[list[float], list[float], list[float], int]  # xp, fp, slopes, last index
+
+
+def _table(xp: np.ndarray, fp: np.ndarray) -> _Table:
     """One piecewise-linear table as float lists, for :func:`_interp1`."""
-
-    def __init__(self, xp: np.ndarray, fp: np.ndarray) -> None:
-        self.xp: list[float] = np.asarray(xp, dtype=float).tolist()
-        self.fp: list[float] = np.asarray(fp, dtype=float).tolist()
-        x, f = self.xp, self.fp
-        self.slopes = [(f[j + 1] - f[j]) / (x[j + 1] - x[j]) for j in range(len(x) - 1)]
-        self.last = len(x) - 1
+    x: list[float] = np.asarray(xp, dtype=float).tolist()
+    f: list[float] = np.asarray(fp, dtype=float).tolist()
+    slopes = [(f[j + 1] - f[j]) / (x[j + 1] - x[j]) for j in range(len(x) - 1)]
+    return x, f, slopes, len(x) - 1
 
 
-def _interp1(x: float, t: _Table1) -> float:
-    """``np.interp(x, t.xp, t.fp)`` for one float, with numpy's own arithmetic.
+def _interp1(x: float, table: _Table) -> float:
+    """``np.interp(x, xp, fp)`` for one float, with numpy's own arithmetic.
 
     numpy's ``arr_interp`` (``numpy/_core/src/multiarray/compiled_base.c``): ends held,
     a grid point gives its own value, else ``slope * (x - xp[j]) + fp[j]`` with
     ``slope = (fp[j+1] - fp[j]) / (xp[j+1] - xp[j])``, retried from the right end of the
     interval if that is NaN. The same operations in the same order, so the same bits.
     """
-    xp, fp = t.xp, t.fp
+    xp, fp, slopes, last = table
     if x != x:
         return x
     if x < xp[0]:
         return fp[0]
-    if x > xp[-1]:
-        return fp[-1]
+    if x > xp[last]:
+        return fp[last]
     j = bisect.bisect_right(xp, x) - 1
-    if j == t.last:
+    if j == last or xp[j] == x:
         return fp[j]
-    if xp[j] == x:
-        return fp[j]
-    slope = t.slopes[j]
+    slope = slopes[j]
     r = slope * (x - xp[j]) + fp[j]
     if r != r:
         r = slope * (x - xp[j + 1]) + fp[j + 1]
@@ -149,10 +147,10 @@ class _Lookup:
             edge = sign * (half.edge_pwm - NEUTRAL_PWM)
             start = sign * (float(half.pwm[0]) - NEUTRAL_PWM)
             tables.append((0.5 * (edge + start), 0.5 * half.min_thrust,
-                           _Table1(offset, half.thrust), _Table1(half.thrust, offset)))
+                           _table(offset, half.thrust), _table(half.thrust, offset)))
         (self.f_on, self.f_cmd, self.f_by_pwm, self.f_by_thrust), \
             (self.r_on, self.r_cmd, self.r_by_pwm, self.r_by_thrust) = tables
-        self.current = _Table1(curve.pwm, curve.current)
+        self.current = _table(curve.pwm, curve.current)
 
     def _on(self, p: float) -> float:
         """+1 (forward) or -1 (reverse) where the ESC makes thrust at ``p``, else 0."""

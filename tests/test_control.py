@@ -36,6 +36,7 @@ from auvsim.control import (
 )
 from auvsim.control.allocation import ThrustAllocation
 from auvsim.control.design import _solve_point
+from auvsim.control.pid import ANTI_WINDUP
 from auvsim.frames import yaw_to_quat
 from auvsim.guidance import Guidance, GuidanceMode, GuidanceOutput, GuidanceSettings
 from auvsim.hydro import Hydrodynamics
@@ -318,6 +319,40 @@ def test_integral_is_world_fixed_when_the_frame_turns():
     pid.integral[:] = [3.0, 0.0, 1.0, 0.5]
     pid.rotate_xy(math.pi / 2)  # vehicle turned left 90 deg: world +x is now body -y
     assert pid.integral == pytest.approx([0.0, -3.0, 1.0, 0.5], abs=1e-12)
+
+
+@pytest.mark.parametrize("mode", ANTI_WINDUP)
+def test_float_pid_sample_is_the_array_sample_bit_for_bit(mode):
+    """The controller's float path (schedule, compute_floats, commit_floats) gives the same
+    bits as compute/commit on arrays: outputs, integral and filter state, through
+    saturation, gain changes (PI, PID, Kp = 0) and frame turns."""
+    rng = np.random.default_rng(7)
+    tf = np.array([0.05, 0.1, 0.2, 0.07])
+    lo, hi = np.array([-5.0, -6.0, -7.0, -3.0]), np.array([8.0, 6.0, 9.0, 2.0])
+    g0 = PIDGains(np.ones(4), np.ones(4), np.ones(4), tf)
+    a = PID(g0, 0.04, lower=lo, upper=hi, anti_windup=mode)
+    b = PID(g0, 0.04, lower=lo, upper=hi, anti_windup=mode)
+    saturated = 0
+    for k in range(300):
+        on = rng.random((3, 4)) > np.array([[0.1], [0.2], [0.5]])
+        kp, ki, kd = rng.uniform(0.0, 10.0, (3, 4)) * on
+        a.gains = PIDGains(kp, ki, kd, tf)
+        b.schedule(kp.tolist(), ki.tolist(), kd.tolist())
+        e, r, ff = rng.normal(0.0, 3.0, (3, 4))
+        ua = a.compute(e, r, ff)
+        ub = b.compute_floats(e.tolist(), r.tolist(), ff.tolist())
+        scale = min(1.0, float(rng.uniform(0.3, 1.5)))
+        a.commit(scale * ua)
+        b.commit_floats([scale * x for x in ub])
+        if k % 50 == 7:
+            a.rotate_xy(0.3)
+            b.rotate_xy(0.3)
+        assert ua.tobytes() == np.array(ub).tobytes()
+        saturated += int(np.any((ua == lo) | (ua == hi)))
+        assert a.integral.tobytes() == b.integral.tobytes()
+        assert a.filtered_rate.tobytes() == b.filtered_rate.tobytes()
+    assert b.gains.kp.tobytes() == a.gains.kp.tobytes()
+    assert saturated > 30  # the limits and the anti-windup were exercised
 
 
 def test_pid_rejects_bad_configuration():

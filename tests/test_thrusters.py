@@ -11,7 +11,7 @@ import pytest
 from auvsim.control.allocation import ThrustAllocator
 from auvsim.hydro import Hydrodynamics
 from auvsim.runner import battery_figures
-from auvsim.thrusters import KGF, NEUTRAL_PWM, t200, t200_curve
+from auvsim.thrusters import KGF, NEUTRAL_PWM, SMALL, t200, t200_curve
 from auvsim.vehicle import VehicleParams, load_model, thruster_matrix
 
 C16 = t200_curve(16.0)  # a published voltage: every number below is a table entry
@@ -48,6 +48,29 @@ def test_inverse_curve_is_exact_and_monotone_outside_the_dead_band() -> None:
     assert np.all(np.diff(pwm) >= 0.0) and pwm.min() == 1100.0 and pwm.max() == 1900.0
     assert C16.delivered(2 * hi) == pytest.approx(hi)
     assert C16.delivered(2 * lo) == pytest.approx(lo)
+
+
+def test_the_per_update_float_path_is_the_array_path_bit_for_bit() -> None:
+    """Up to SMALL thrusts at a time (the allocator's and the monitor's eight) go through
+    float lookups; they give the array form's bits for random and edge inputs: the
+    published samples, half the first ones, the dead-band, beyond the limits, inf, NaN."""
+    rng = np.random.default_rng(3)
+    for c in (C16, t200_curve(14.8)):
+        lo, hi = c.limits
+        f = np.concatenate([rng.uniform(1.2 * lo, 1.2 * hi, 3000), rng.uniform(-1, 1, 600),
+                            c.forward.thrust, -c.reverse.thrust, 0.5 * c.forward.thrust[:4],
+                            -0.5 * c.reverse.thrust[:4], [0.0, -0.0, np.inf, -np.inf,
+                                                          np.nan, lo, hi]])
+        p = np.concatenate([rng.uniform(1050.0, 1950.0, 3000), c.pwm,
+                            np.arange(1440.0, 1560.0, 0.5), [1500.0, np.nan, np.inf, -np.inf]])
+        for fn, x in ((c.pwm_for, f), (c.delivered, f), (c.current_for_thrust, f),
+                      (c.thrust, p), (c.current_at, p)):
+            assert x.size > SMALL  # the whole array takes the array path
+            parts = np.concatenate([fn(x[i : i + 8]) for i in range(0, x.size, 8)])
+            assert parts.tobytes() == fn(x).tobytes(), fn.__name__
+        cmd = [c.command(f[i : i + 8]) for i in range(0, f.size, 8)]
+        assert np.concatenate([k[0] for k in cmd]).tobytes() == c.pwm_for(f).tobytes()
+        assert np.concatenate([k[1] for k in cmd]).tobytes() == c.delivered(f).tobytes()
 
 
 def test_limits_between_published_voltages_are_linear_and_asymmetric() -> None:

@@ -65,12 +65,12 @@ class VehicleState:
         """Body-to-world rotation matrix."""
         return quat_to_mat(np.asarray(self.quaternion, dtype=float))
 
-    @property
+    @functools.cached_property
     def yaw(self) -> float:
         """Heading (rad): the body x axis about world z, from world +x."""
         return mat_to_yaw(self.rotation)
 
-    @property
+    @functools.cached_property
     def yaw_rate(self) -> float:
         """Angular velocity about world z (rad/s)."""
         return float(self.rotation[2] @ self.angular_velocity)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import bisect
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -337,24 +338,36 @@ class GainDesign:
         kp, ki, kd = self.scheduled([float(speeds[i]) for i in range(len(self.axes))])
         return PIDGains(np.array(kp), np.array(ki), np.array(kd), self._tf)
 
-    def scheduled(self, speeds: list[float]) -> tuple[list[float], list[float], list[float]]:
-        """:meth:`gains` as three lists of floats (Kp, Ki, Kd; one per axis), the
-        controller's inner loop: linear in ``|speed|`` between the schedule points."""
-        kp, ki, kd = [], [], []
-        for (grid, table), speed in zip(self._schedule, speeds, strict=True):
+    def scheduled(self, speeds: Sequence[float]
+                  ) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
+        """:meth:`gains` in floats (Kp, Ki, Kd; one per axis), the controller's inner loop:
+        ``lo + w (hi - lo)`` with ``w = (|u| - u_j) / (u_j+1 - u_j)`` between the points."""
+        out = []
+        for (grid, table, spans, rises), speed in zip(self._segments, speeds, strict=True):
             u = abs(speed)
             j = bisect.bisect_right(grid, u) - 1
-            if j >= len(grid) - 1:
-                p, i, d = table[-1]
+            if j >= len(spans):
+                out.append(table[-1])
             else:
-                w = (u - grid[j]) / (grid[j + 1] - grid[j])
-                lo, hi = table[j], table[j + 1]
-                p, i, d = (lo[0] + w * (hi[0] - lo[0]), lo[1] + w * (hi[1] - lo[1]),
-                           lo[2] + w * (hi[2] - lo[2]))
-            kp.append(p)
-            ki.append(i)
-            kd.append(d)
+                w = (u - grid[j]) / spans[j]
+                lo, d = table[j], rises[j]
+                out.append((lo[0] + w * d[0], lo[1] + w * d[1], lo[2] + w * d[2]))
+        kp, ki, kd = zip(*out, strict=True)
         return kp, ki, kd
+
+    @functools.cached_property
+    def _segments(self) -> tuple[tuple[list[float], list[tuple[float, float, float]],
+                                       list[float], list[tuple[float, float, float]]], ...]:
+        """Per axis: the schedule's speeds, (Kp, Ki, Kd) rows, and each segment's width and
+        rise (``u_j+1 - u_j``, ``hi - lo``), computed once (the same differences)."""
+        out = []
+        for grid, rows in self._schedule:
+            table = [(r[0], r[1], r[2]) for r in rows]
+            spans = [grid[j + 1] - grid[j] for j in range(len(grid) - 1)]
+            rises = [(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2])
+                     for lo, hi in zip(table[:-1], table[1:], strict=True)]
+            out.append((grid, table, spans, rises))
+        return tuple(out)
 
     @functools.cached_property
     def _tf(self) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,7 +90,7 @@ class PID:
             raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
         self._gains: PIDGains | None = None
         self._tf: np.ndarray = gains.tf
-        self._scheduled: tuple[list[float], list[float], list[float]] = ([], [], [])
+        self._scheduled: tuple[Sequence[float], Sequence[float], Sequence[float]] = ([], [], [])
         self.gains = gains
         self.dt = float(dt)
         n = np.shape(gains.kp)
@@ -119,7 +120,7 @@ class PID:
         self._tf = gains.tf
         self._scheduled = (_floats(gains.kp), _floats(gains.ki), _floats(gains.kd))
 
-    def schedule(self, kp: list[float], ki: list[float], kd: list[float]) -> None:
+    def schedule(self, kp: Sequence[float], ki: Sequence[float], kd: Sequence[float]) -> None:
         """Set Kp, Ki and Kd (one float per axis), keeping the filter time constants."""
         self._gains = None
         self._scheduled = (kp, ki, kd)
