@@ -14,7 +14,6 @@ only looked up at run time.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,20 +59,32 @@ class VehicleState:
         qvel = np.asarray(qvel, dtype=float)
         return cls(qpos[:3].copy(), qpos[3:7].copy(), qvel[:3].copy(), qvel[3:6].copy())
 
-    @functools.cached_property
+    # computed once per state and kept in the instance dict (a plain dict lookup: cheaper
+    # per state than functools.cached_property, which takes a lock on Python 3.11)
+    @property
     def rotation(self) -> np.ndarray:
         """Body-to-world rotation matrix."""
-        return quat_to_mat(np.asarray(self.quaternion, dtype=float))
+        R: np.ndarray | None = self.__dict__.get("_rotation")
+        if R is None:
+            R = self.__dict__["_rotation"] = quat_to_mat(np.asarray(self.quaternion,
+                                                                    dtype=float))
+        return R
 
-    @functools.cached_property
+    @property
     def yaw(self) -> float:
         """Heading (rad): the body x axis about world z, from world +x."""
-        return mat_to_yaw(self.rotation)
+        yaw: float | None = self.__dict__.get("_yaw")
+        if yaw is None:
+            yaw = self.__dict__["_yaw"] = mat_to_yaw(self.rotation)
+        return yaw
 
-    @functools.cached_property
+    @property
     def yaw_rate(self) -> float:
         """Angular velocity about world z (rad/s)."""
-        return float(self.rotation[2] @ self.angular_velocity)
+        r: float | None = self.__dict__.get("_yaw_rate")
+        if r is None:
+            r = self.__dict__["_yaw_rate"] = float(self.rotation[2] @ self.angular_velocity)
+        return r
 
 
 @dataclass(frozen=True, eq=False)

@@ -339,20 +339,22 @@ class GainDesign:
         return PIDGains(np.array(kp), np.array(ki), np.array(kd), self._tf)
 
     def scheduled(self, speeds: Sequence[float]
-                  ) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
+                  ) -> tuple[list[float], list[float], list[float]]:
         """:meth:`gains` in floats (Kp, Ki, Kd; one per axis), the controller's inner loop:
         ``lo + w (hi - lo)`` with ``w = (|u| - u_j) / (u_j+1 - u_j)`` between the points."""
-        out = []
+        kp, ki, kd = [], [], []
         for (grid, table, spans, rises), speed in zip(self._segments, speeds, strict=True):
             u = abs(speed)
             j = bisect.bisect_right(grid, u) - 1
             if j >= len(spans):
-                out.append(table[-1])
+                p, i, d = table[-1]
             else:
                 w = (u - grid[j]) / spans[j]
-                lo, d = table[j], rises[j]
-                out.append((lo[0] + w * d[0], lo[1] + w * d[1], lo[2] + w * d[2]))
-        kp, ki, kd = zip(*out, strict=True)
+                lo, r = table[j], rises[j]
+                p, i, d = lo[0] + w * r[0], lo[1] + w * r[1], lo[2] + w * r[2]
+            kp.append(p)
+            ki.append(i)
+            kd.append(d)
         return kp, ki, kd
 
     @functools.cached_property

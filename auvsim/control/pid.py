@@ -232,6 +232,6 @@ class PID:
         c, s = math.cos(angle), math.sin(angle)
         i, j = axes
         for arr in (self.integral, self.filtered_rate):
-            x, y = arr[i], arr[j]
+            x, y = float(arr[i]), float(arr[j])  # the same products as numpy scalars
             arr[i], arr[j] = c * x + s * y, -s * x + c * y
 
