@@ -11,8 +11,9 @@ fresh and its heading read first, as the flight loop does before the controller.
 times ``ThrusterCurve.current_for_thrust`` (the monitor's call, once per update) on
 ``--calls`` vectors of eight thrusts drawn from ``numpy.random.default_rng(0)`` within the
 curve's limits, best of ``--repeat``. Digests of the replayed thrusts and of the currents
-check that the trees agree bit for bit. Medians over ``--rounds`` rounds, the load average
-and the command go to ``--out`` (JSON), a table to stdout.
+check that the trees agree bit for bit. Medians and minima over ``--rounds`` rounds (the
+minimum is the pass least disturbed by other load), the load average and the command go
+to ``--out`` (JSON), a table to stdout.
 
     python scripts/bench_control.py --tree before=/tmp/main --tree after=. \\
         [--rounds 3] [--mission 150] [--calls 20000] [--repeat 5] [--out FILE.json]
@@ -134,6 +135,9 @@ def main() -> None:
             "update_replay_best_us_median": statistics.median(
                 x["update_replay_best_us"] for x in rs),
             "update_replay_best_us": [x["update_replay_best_us"] for x in rs],
+            "update_replay_min_us": min(x["update_replay_best_us"] for x in rs),
+            "control_min_us": min(x["stage_us"]["control"] for x in rs),
+            "current_for_thrust_min_us": min(x["current_for_thrust_us"] for x in rs),
             "replay_digest": rs[0]["replay_digest"],
             "current_for_thrust_us_median": statistics.median(
                 x["current_for_thrust_us"] for x in rs),
@@ -158,6 +162,8 @@ def main() -> None:
             / b["update_replay_best_us_median"],
             "current_for_thrust": c["current_for_thrust_us_median"]
             / b["current_for_thrust_us_median"],
+            "min_over_rounds": {k: c[k] / b[k] for k in (
+                "control_min_us", "update_replay_min_us", "current_for_thrust_min_us")},
             "current_results_identical": b["current_digest"] == c["current_digest"],
             "replayed_thrusts_identical": b["replay_digest"] == c["replay_digest"],
         }
