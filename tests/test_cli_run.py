@@ -229,8 +229,11 @@ def test_a_scenario_name_never_steers_run_outside_runs(tmp_path, monkeypatch, ca
     staged = [p for p in seen if ".auvsim-stage-" in p]
     assert staged and all(p.startswith(f"work/deep/runs/{folder}/.auvsim-stage-")
                           for p in staged), seen
-    assert set(seen) - set(staged) == {"farm.toml", "work", "work/deep", "work/deep/runs",
-                                       f"work/deep/runs/{folder}"}
+    locks = [p for p in seen if ".auvsim-lock-" in p]  # held while the outputs are written
+    assert "run.json" in {p.rsplit(".auvsim-lock-", 1)[1] for p in locks}
+    assert all(p.startswith(f"work/deep/runs/{folder}/.auvsim-lock-") for p in locks), seen
+    assert set(seen) - set(staged) - set(locks) == {"farm.toml", "work", "work/deep",
+                                                    "work/deep/runs", f"work/deep/runs/{folder}"}
     # nothing stays after the refusal: not even the folders made for the outputs
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["deep", "farm.toml", "work"]
 

@@ -142,3 +142,16 @@ def test_auto_compiles_for_long_flights_or_once_the_kernel_is_loaded(monkeypatch
     monkeypatch.delitem(__import__("sys").modules, "auvsim.hydro_kernel")
     assert not use_compiled_hydrodynamics(None, COMPILED_MIN_STEPS - 1)
     assert use_compiled_hydrodynamics(None, COMPILED_MIN_STEPS)
+
+
+def test_an_envelope_worker_compiles_when_its_runs_pay_for_it() -> None:
+    """The envelope's rule: the runs one worker flies, in physics steps, against the
+    compiled kernel's break-even (1 run of 760 s is 76 000 steps: not enough alone)."""
+    from types import SimpleNamespace
+
+    from auvsim.envelope.core import compiled_for
+
+    full = SimpleNamespace(time_limit_s=None, nominal_duration_s=760.0)
+    short = SimpleNamespace(time_limit_s=10.0, nominal_duration_s=760.0)
+    assert not compiled_for(full, 1) and compiled_for(full, 2)
+    assert not compiled_for(short, 99) and compiled_for(short, 100)

@@ -10,8 +10,10 @@ two envelopes).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,6 +71,9 @@ def run_envelope(job: Job, runs: int, out_dir: Path, *, plan_file: str,
     wall0 = time.perf_counter()
     with cluster_client(workers, scheduler) as client:
         n_workers = worker_count(client)
+        if job.compiled_hydrodynamics is None:
+            job = dataclasses.replace(job, compiled_hydrodynamics=compiled_for(
+                job, math.ceil(runs / max(n_workers, 1))))
         t0 = time.perf_counter()
         records = map_runs(client, fly_run, job, range(runs), quiet=quiet,
                            desc=f"envelope {job.scenario.name}")
@@ -125,6 +130,16 @@ def run_envelope(job: Job, runs: int, out_dir: Path, *, plan_file: str,
     path = atomic_write_json(out_dir / ENVELOPE_FILE, to_jsonable(doc))
     written.append(path)
     return EnvelopeResult(doc, path, written, reasons)
+
+
+def compiled_for(job: Job, runs_per_worker: int) -> bool:
+    """Whether a worker flying ``runs_per_worker`` runs of ``job`` should load the compiled
+    hydrodynamics: when its physics steps together pay for the load
+    (:data:`auvsim.flight.COMPILED_MIN_STEPS`). The runs are the same bits either way."""
+    from auvsim.flight import COMPILED_MIN_STEPS, DEFAULT_TIMESTEP
+
+    span = job.time_limit_s if job.time_limit_s is not None else job.nominal_duration_s
+    return runs_per_worker * span / DEFAULT_TIMESTEP >= COMPILED_MIN_STEPS
 
 
 def _scenario_key(job: Job) -> str:

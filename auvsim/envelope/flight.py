@@ -44,6 +44,9 @@ class Job:
     wall_time_limit_s: float | None = None
     control_hz: float = 25.0
     current_feedforward: bool = True
+    #: the compiled hydrodynamics in the workers (None: the simulator's auto rule);
+    #: :func:`auvsim.envelope.core.run_envelope` sets it from the work each worker gets
+    compiled_hydrodynamics: bool | None = None
 
     def flight_settings(self) -> dict[str, Any]:
         """What a replay must fly with (envelope.json ``flight``)."""
@@ -65,7 +68,7 @@ def _simulate(job: Job, disturbance: RunDisturbance,
                     time_limit=job.time_limit_s,
                     current_feedforward=job.current_feedforward,
                     wall_time_limit=job.wall_time_limit_s, quiet=True,
-                    compiled_hydrodynamics=True)  # a worker flies many runs
+                    compiled_hydrodynamics=job.compiled_hydrodynamics)
 
 
 def mission_leg(segments: np.ndarray, inspection_waypoints: tuple[int, ...]) -> np.ndarray:
