@@ -234,17 +234,20 @@ class Recorder:
         return {k: v[: self.n].copy() for k, v in self._buf.items()}
 
 
-COMPILED_MIN_STEPS = 100_000  # physics steps after which the compiled kernel pays back
+# physics steps after which the compiled kernel pays back: its one-off load over its saving
+# per step, 134 096 steps on this machine (docs/results/fast-flight/kernel_cost.json)
+COMPILED_MIN_STEPS = 150_000
 
 
 def use_compiled_hydrodynamics(requested: bool | None, steps: float) -> bool:
     """Whether a flight of about ``steps`` physics steps uses the compiled hydrodynamics.
 
-    The compiled forces are the same bits as the Python ones and save about 15 µs a
-    physics step, but loading numba and the cached kernel costs about 2 s once per
-    process: ``None`` (auto) takes them when this process has loaded them already or the
-    flight is long enough to pay for it (:data:`COMPILED_MIN_STEPS`); the envelope's
-    workers, which fly many runs, ask for them (``True``).
+    The compiled forces are the same bits as the Python ones and save about 9 µs a
+    physics step, but loading numba and the cached kernel costs about 1 s once per
+    process (docs/results/fast-flight/kernel_cost.json). ``None`` (auto) takes them when
+    this process has loaded them already or the flight is long enough to pay for it
+    (:data:`COMPILED_MIN_STEPS`); the envelope decides for its workers from the runs each
+    flies (:func:`auvsim.envelope.core.compiled_for`).
     """
     if requested is not None:
         return bool(requested)

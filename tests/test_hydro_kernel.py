@@ -150,8 +150,10 @@ def test_an_envelope_worker_compiles_when_its_runs_pay_for_it() -> None:
     from types import SimpleNamespace
 
     from auvsim.envelope.core import compiled_for
+    from auvsim.flight import COMPILED_MIN_STEPS
 
     full = SimpleNamespace(time_limit_s=None, nominal_duration_s=760.0)
     short = SimpleNamespace(time_limit_s=10.0, nominal_duration_s=760.0)
     assert not compiled_for(full, 1) and compiled_for(full, 2)
-    assert not compiled_for(short, 99) and compiled_for(short, 100)
+    assert COMPILED_MIN_STEPS == 150_000
+    assert not compiled_for(short, 149) and compiled_for(short, 150)

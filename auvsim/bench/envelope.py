@@ -53,7 +53,8 @@ def run(ctx: BenchContext) -> SuiteResult:
     pin = plan_input(plan, scenario)
     limit = QUICK_TIME_LIMIT if ctx.quick else None
     job = flight_mod.Job(scenario, pin, scenario.uncertainty or Uncertainty(), ctx.seed, 0.1,
-                         nominal_mission_time(pin, scenario), time_limit_s=limit)
+                         nominal_mission_time(pin, scenario), time_limit_s=limit,
+                         compiled_hydrodynamics=True)  # the fastest flights there are
     runs = QUICK_RUNS if ctx.quick else RUNS
     rows: dict[int, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory() as tmp:
