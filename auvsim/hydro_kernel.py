@@ -235,25 +235,21 @@ if AVAILABLE:
             N += cx * by - cy * bx
         out[0], out[1], out[2], out[3], out[4], out[5] = Fx, Fy, Fz, K, M, N
 
-    @intrinsic
-    def _f64(typingctx, addr):  # pragma: no cover
-        """An int64 address as a float64 pointer."""
-        sig = types.CPointer(types.float64)(types.int64)
+    def _pointer(dtype: Any) -> Any:
+        """An intrinsic taking an int64 address as a pointer to ``dtype``."""
+        @intrinsic
+        def as_pointer(typingctx, addr):  # pragma: no cover
+            sig = types.CPointer(dtype)(types.int64)
 
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+            def codegen(context, builder, signature, args):
+                return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
 
-        return sig, codegen
+            return sig, codegen
 
-    @intrinsic
-    def _i64(typingctx, addr):  # pragma: no cover
-        """An int64 address as an int64 pointer."""
-        sig = types.CPointer(types.int64)(types.int64)
+        return as_pointer
 
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
+    _f64 = _pointer(types.float64)
+    _i64 = _pointer(types.int64)
 
 else:  # pragma: no cover
     forces = None

@@ -14,7 +14,6 @@ bits both ways. Prints a table and writes JSON (``--out``).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import subprocess
 import sys
@@ -25,7 +24,8 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-import numpy as np  # noqa: E402
+
+from flight_digests import arrays_digest  # noqa: E402  (scripts/, beside this one)
 
 from auvcommon.io import atomic_write_json  # noqa: E402
 from auvsim.disturbances import draw, run_rng  # noqa: E402
@@ -35,21 +35,13 @@ from planner.scenario import load_scenario  # noqa: E402
 from planner.uncertainty import Uncertainty  # noqa: E402
 
 
-def _digest(arrays: dict[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for k in sorted(arrays):
-        h.update(k.encode())
-        h.update(np.ascontiguousarray(arrays[k]).tobytes())
-    return h.hexdigest()[:16]
-
-
 def _fly(scenario: Any, plan: Any, k: int, limit: float) -> dict[str, Any]:
     d = draw(Uncertainty(), run_rng(0, k), nominal_mission_time(plan, scenario))
     flight = assemble(scenario, plan, disturbance=d, time_limit=limit,
                       compiled_hydrodynamics=True)
     t0 = time.perf_counter()
     log = fly(flight)
-    return {"run": k, "digest": _digest(flight.recorder.arrays()), "steps": log.steps,
+    return {"run": k, "digest": arrays_digest(flight.recorder.arrays()), "steps": log.steps,
             "updates": log.updates, "fly_s": time.perf_counter() - t0,
             "stage_s": log.stage_s}
 

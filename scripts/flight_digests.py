@@ -37,10 +37,11 @@ THROUGH_CAGE_1 = SimpleNamespace(waypoints=[[20.0, 12.0, -20.0], [20.0, 38.0, -2
                                  inspection_waypoints=[])
 
 
-def _digest(traj: Any) -> str:
+def arrays_digest(arrays: dict[str, Any]) -> str:
+    """SHA-256 (16 hex digits) over the named arrays, by name, bytes as stored."""
     h = hashlib.sha256()
-    for k in sorted(vars(traj)):
-        v = getattr(traj, k)
+    for k in sorted(arrays):
+        v = arrays[k]
         if isinstance(v, np.ndarray):
             h.update(k.encode())
             h.update(np.ascontiguousarray(v).tobytes())
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         r = record.to_json()
         text = json.dumps({k: v for k, v in r.items() if k not in WALL_CLOCK},
                           sort_keys=True, default=str)
-        out[name] = {"traj": _digest(traj),
+        out[name] = {"traj": arrays_digest(vars(traj)),
                      "record": hashlib.sha256(text.encode()).hexdigest()[:16],
                      "status": r["status"], "contacts": r["contacts"], "n": len(traj.t)}
         print(name, out[name], flush=True)
