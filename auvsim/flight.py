@@ -157,13 +157,16 @@ class Recorder:
     A row is written straight into the arrays from views into ``MjData`` (bound once per
     data object); its clearance and cross-track error come from
     :meth:`Monitor.clearance_and_cross_track`, which reuses the monitor's values when it
-    has just observed the same state.
+    has just observed the same state. ``compiled`` (with a compiled monitor): a row but
+    its leg, mode and reference is written by :func:`auvsim.monitor_kernel.record`, the
+    same bits.
     """
 
     KEYS = ("t", "qpos", "qvel", "ctrl", "pos", "speed", "clearance", "cross_track",
             "leg", "mode", "thrust", "pos_ref", "yaw")
 
-    def __init__(self, world: World, monitor: Monitor, capacity: int = 4096) -> None:
+    def __init__(self, world: World, monitor: Monitor, capacity: int = 4096,
+                 compiled: bool = False) -> None:
         model = world.model
         self._qa, self._da = world.qpos_adr, world.dof_adr
         self._acts = np.asarray(world.thruster_actuators, dtype=int)
@@ -179,6 +182,25 @@ class Recorder:
         self._cols = tuple(self._buf[k] for k in self.KEYS)
         self._data: mujoco.MjData | None = None
         self.n = 0
+        a0 = int(self._acts[0]) if nu else 0
+        # the compiled row: the monitor's twin and contiguous thrusters (as the monitor's)
+        self._rec: np.ndarray | None = (
+            np.zeros(20, dtype=np.int64)
+            if compiled and monitor._kernel is not None and nu
+            and np.array_equal(self._acts, np.arange(a0, a0 + nu)) else None)
+
+    def _point(self) -> None:
+        """The compiled row's addresses: the bound data's arrays and the columns."""
+        r, data = self._rec, self._data
+        if r is None or data is None:
+            return
+        a0 = int(self._acts[0])
+        r[1:10] = [len(data.qpos), len(data.qvel), len(self._acts), data.qpos.ctypes.data,
+                   data.qvel.ctypes.data, data.ctrl.ctypes.data + 8 * a0,
+                   data.actuator_force.ctypes.data + 8 * a0, self._qa, self._da]
+        b = self._buf
+        r[10:20] = [b[k].ctypes.data for k in ("t", "qpos", "qvel", "ctrl", "pos", "speed",
+                                               "clearance", "cross_track", "thrust", "yaw")]
 
     def _bind(self, data: mujoco.MjData) -> None:
         qa, da, acts = self._qa, self._da, self._acts
@@ -192,10 +214,12 @@ class Recorder:
             self._v_thrust = data.actuator_force[a0 : a0 + len(acts)]
         else:
             self._v_ctrl = self._v_thrust = None
+        self._point()
 
     def _grow(self) -> None:
         self._buf = {k: np.concatenate([v, np.zeros_like(v)]) for k, v in self._buf.items()}
         self._cols = tuple(self._buf[k] for k in self.KEYS)
+        self._point()
 
     def sample(self, data: mujoco.MjData, ref: GuidanceOutput | None, mode: int) -> None:
         """One row: the state in ``data``, the last guidance reference and mode."""
@@ -207,6 +231,20 @@ class Recorder:
         (t_, qpos_, qvel_, ctrl_, pos_, speed_, clear_, ct_, leg_, mode_, thrust_, ref_,
          yaw_) = self._cols
         pos = self._v_pos
+        if self._rec is not None:
+            mon = self._monitor
+            if data is not mon._data:
+                mon._bind(data)
+            from auvsim.monitor_kernel import record
+
+            pk = mon._kernel
+            if record(pk.I, pk.F, self._rec, n, float(data.time)):
+                clear_[n] = float(np.array(mon._clearance(data)).min())
+            leg_[n] = 0 if ref is None else int(ref.segment)
+            mode_[n] = mode
+            ref_[n] = pos if ref is None else ref.position_ref
+            self.n = n + 1
+            return
         clearance, ct = self._monitor.clearance_and_cross_track(data)
         q0, q1, q2, q3 = self._v_quat.tolist()
         v = self._v_vel
@@ -455,10 +493,11 @@ def assemble(
         time_limit=limit,
         thrusters=vehicle.thrusters,
         hotel_load_w=scenario.vehicle.hotel_load,
+        compiled=compiled,
     )
     monitor.start(data)
     rows = min(limit, 4 * default_limit) * rates.record_hz
-    recorder = Recorder(world, monitor, capacity=int(rows) + 16)
+    recorder = Recorder(world, monitor, capacity=int(rows) + 16, compiled=compiled)
     return Flight(scenario, plan, spec, world, data, vehicle, path, guidance, monitor,
                   recorder, rates, limit, bool(current_feedforward), int(seed),
                   time.perf_counter() - setup0, disturbance,

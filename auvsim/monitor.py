@@ -47,6 +47,7 @@ import math
 import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -295,6 +296,7 @@ class Monitor:
         merge_gap_s: float = 0.25,
         thrusters: ThrusterCurve | None = None,
         hotel_load_w: float = 0.0,
+        compiled: bool = False,
     ) -> None:
         if not hull_geoms:
             raise ValueError("the monitor needs at least one hull geom")
@@ -362,6 +364,13 @@ class Monitor:
         self._t_ok = 0.0
         self._setup_bounds(model)
         self._data: mujoco.MjData | None = None
+        # compiled: the per-update work as its exact twin (auvsim.monitor_kernel), where
+        # that covers this monitor; None runs the Python below
+        self._kernel: Any = None
+        if compiled:
+            from auvsim import monitor_kernel
+
+            self._kernel = monitor_kernel.pack(self)
         self._reset_accumulators()
 
     def _setup_bounds(self, model: mujoco.MjModel) -> None:
@@ -419,6 +428,10 @@ class Monitor:
         self._insp_min2 = np.full(len(self._insp), np.inf)
         self._anchor: list[float] | None = None
         self._last: tuple[mujoco.MjData, bytes, float | None, float] | None = None
+        if self._kernel is not None:
+            from auvsim import monitor_kernel
+
+            monitor_kernel.reset(self._kernel)
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Views into ``data`` read at every observation (its buffers never move)."""
@@ -437,6 +450,10 @@ class Monitor:
         if ss is not None:
             self._v_site_xmat = data.site_xmat[ss].reshape(-1, 3, 3)
             self._v_site_xpos = data.site_xpos[ss]
+        if self._kernel is not None:
+            from auvsim import monitor_kernel
+
+            monitor_kernel.bind(self._kernel, self, data)
 
     def start(self, data: mujoco.MjData) -> None:
         """Begin a run: forget earlier observations and take the warning baseline."""
@@ -447,11 +464,17 @@ class Monitor:
         self._prev_pos = data.xpos[self.vehicle_body].tolist()
         for r in self._insp:
             r.min_distance_m, r.t_reached, r.time_within_s = math.inf, None, 0.0
+        if self._kernel is not None:
+            from auvsim import monitor_kernel
+
+            monitor_kernel.start(self._kernel, self._warn0, self._t_ok, self._prev_pos)
 
     def check(self, data: mujoco.MjData) -> tuple[str, str] | None:
         """A stop ``(status, message)`` if the run must end now, else ``None``."""
         if data is not self._data:
             self._bind(data)
+        if self._kernel is not None:
+            return self._check_compiled(data)
         isfinite = math.isfinite
         if not (
             all(map(isfinite, self._v_qpos.tolist())) and all(map(isfinite, self._v_qvel.tolist()))
@@ -585,6 +608,14 @@ class Monitor:
         """
         if data is not self._data:
             self._bind(data)
+        if self._kernel is not None:
+            from auvsim.monitor_kernel import row_values
+
+            pk = self._kernel
+            c, ct, python = row_values(pk.I, pk.F)
+            if python:  # a zero or non-finite minimum: NumPy's min decides
+                c = float(np.array(self._clearance(data)).min())
+            return c, ct
         last = self._last
         if last is not None and last[0] is data and last[1] == self._v_qpos.tobytes():
             c = last[2]
@@ -699,6 +730,8 @@ class Monitor:
         """Fold in the state at the end of a control interval of length ``dt`` (s)."""
         if data is not self._data:
             self._bind(data)
+        if self._kernel is not None:
+            return self._observe_compiled(data, dt)
         t = float(data.time)
         pos = self._v_pos.copy()
         p = pos.tolist()
@@ -791,8 +824,74 @@ class Monitor:
         self._last = (data, self._v_qpos.tobytes(), c_min if same else None, ct)
         return _sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
 
+    def _observe_compiled(self, data: mujoco.MjData, dt: float) -> Sample:
+        """:meth:`observe` by the compiled twin (:func:`auvsim.monitor_kernel.observe`);
+        the contacts, and the events of a negative clearance, are folded in here."""
+        from auvsim import monitor_kernel as mk
+
+        pk = self._kernel
+        t = float(data.time)
+        if pk.water == mk.WATER_GIVEN and self.current is not None:
+            mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, data.time))
+        negative = mk.observe(pk.I, pk.F, t, dt)
+        p, c_min, ct, k, seg = mk.sample_out(pk)
+        pos = np.array(p)
+        touching = self._contacts(data)
+        if negative:  # the backstop, over the obstacles measured for the minima
+            for j, c in mk.seen(pk):
+                name = self.obstacle_names[j]
+                if c < 0.0 and (name not in touching or -c > touching[name][0]):
+                    touching[name] = (-c, pos.copy())
+        self._fold_contacts(touching, t, pos)
+        return _sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
+
+    def _check_compiled(self, data: mujoco.MjData) -> tuple[str, str] | None:
+        """:meth:`check` by the compiled twin; the messages are made here."""
+        from auvsim import monitor_kernel as mk
+
+        pk = self._kernel
+        code = mk.check(pk.I, pk.F, float(data.time))
+        if code == mk.CHECK_OK:
+            return None
+        if code == mk.CHECK_DIVERGED:
+            return "diverged", f"the simulation state became non-finite at t = {data.time:.3f} s"
+        if code == mk.CHECK_WARNING:
+            new = np.flatnonzero(data.warning.number > self._warn0)
+            name = mujoco.mjtWarning(int(new[0])).name
+            t_ok = mk.state(pk)["t_ok"]
+            return "mujoco_warning", (
+                f"MuJoCo raised {name} after t = {t_ok:.3f} s (the simulation became "
+                "unstable)"
+            )
+        return "time_limit", (
+            f"the mission did not finish within its time limit of {self.time_limit:.1f} s"
+        )
+
+    def _pull(self) -> None:
+        """The compiled twin's accumulators into this object's (for :meth:`result`)."""
+        from auvsim import monitor_kernel as mk
+
+        st = mk.state(self._kernel)
+        self._n, self._t_obs, self._path = st["n"], st["t_obs"], st["path"]
+        self._min_clear, self._min_clear_t = st["min_clear"], st["min_clear_t"]
+        k = st["min_clear_k"]
+        self._min_clear_obs = "" if k == mk.NO_OBSTACLE else self.obstacle_names[k]
+        self._by = st["by"]
+        self._ct_sq, self._ct_max = st["ct_sq"], st["ct_max"]
+        self._energy, self._impulse = st["energy"], st["impulse"]
+        self._elec, self._hotel = st["elec"], st["hotel"]
+        self._sat_any, self._sat = st["sat_any"], np.array(st["sat"])
+        self._insp_min2 = np.array(st["insp_min2"])
+        self._t_ok = st["t_ok"]
+        for r, within, reached in zip(self._insp, st["insp_within"], st["insp_reached"],
+                                      strict=True):
+            r.time_within_s = within
+            r.t_reached = None if reached != reached else reached
+
     def result(self, data: mujoco.MjData | None = None) -> MonitorResult:
         """The run's conclusions so far (call after the last observation)."""
+        if self._kernel is not None:
+            self._pull()
         n = max(self._n, 1)
         for r, d2 in zip(self._insp, self._insp_min2, strict=True):
             r.min_distance_m = math.sqrt(float(d2))
