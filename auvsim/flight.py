@@ -235,10 +235,8 @@ class Recorder:
             mon = self._monitor
             if data is not mon._data:
                 mon._bind(data)
-            from auvsim.monitor_kernel import record
-
             pk = mon._kernel
-            if record(pk.I, pk.F, self._rec, n, float(data.time)):
+            if mon._mk.record(pk.N, pk.F, self._rec, n, data.time):
                 clear_[n] = float(np.array(mon._clearance(data)).min())
             leg_[n] = 0 if ref is None else int(ref.segment)
             mode_[n] = mode

@@ -370,6 +370,7 @@ class Monitor:
         if compiled:
             from auvsim import monitor_kernel
 
+            self._mk: Any = monitor_kernel
             self._kernel = monitor_kernel.pack(self)
         self._reset_accumulators()
 
@@ -429,9 +430,7 @@ class Monitor:
         self._anchor: list[float] | None = None
         self._last: tuple[mujoco.MjData, bytes, float | None, float] | None = None
         if self._kernel is not None:
-            from auvsim import monitor_kernel
-
-            monitor_kernel.reset(self._kernel)
+            self._mk.reset(self._kernel)
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Views into ``data`` read at every observation (its buffers never move)."""
@@ -451,9 +450,7 @@ class Monitor:
             self._v_site_xmat = data.site_xmat[ss].reshape(-1, 3, 3)
             self._v_site_xpos = data.site_xpos[ss]
         if self._kernel is not None:
-            from auvsim import monitor_kernel
-
-            monitor_kernel.bind(self._kernel, self, data)
+            self._mk.bind(self._kernel, self, data)
 
     def start(self, data: mujoco.MjData) -> None:
         """Begin a run: forget earlier observations and take the warning baseline."""
@@ -465,9 +462,7 @@ class Monitor:
         for r in self._insp:
             r.min_distance_m, r.t_reached, r.time_within_s = math.inf, None, 0.0
         if self._kernel is not None:
-            from auvsim import monitor_kernel
-
-            monitor_kernel.start(self._kernel, self._warn0, self._t_ok, self._prev_pos)
+            self._mk.start(self._kernel, self._warn0, self._t_ok, self._prev_pos)
 
     def check(self, data: mujoco.MjData) -> tuple[str, str] | None:
         """A stop ``(status, message)`` if the run must end now, else ``None``."""
@@ -609,10 +604,8 @@ class Monitor:
         if data is not self._data:
             self._bind(data)
         if self._kernel is not None:
-            from auvsim.monitor_kernel import row_values
-
             pk = self._kernel
-            c, ct, python = row_values(pk.I, pk.F)
+            c, ct, python = self._mk.row_values(pk.N, pk.F)
             if python:  # a zero or non-finite minimum: NumPy's min decides
                 c = float(np.array(self._clearance(data)).min())
             return c, ct
@@ -827,31 +820,29 @@ class Monitor:
     def _observe_compiled(self, data: mujoco.MjData, dt: float) -> Sample:
         """:meth:`observe` by the compiled twin (:func:`auvsim.monitor_kernel.observe`);
         the contacts, and the events of a negative clearance, are folded in here."""
-        from auvsim import monitor_kernel as mk
-
-        pk = self._kernel
+        mk, pk = self._mk, self._kernel
         t = float(data.time)
-        if pk.water == mk.WATER_GIVEN and self.current is not None:
+        if pk.given_water and self.current is not None:
             mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, data.time))
-        negative = mk.observe(pk.I, pk.F, t, dt)
-        p, c_min, ct, k, seg = mk.sample_out(pk)
-        pos = np.array(p)
+        negative = mk.observe(pk.N, pk.F, t, dt)
+        c_min, ct = pk.out_f.tolist()
+        k, seg = pk.out_i.tolist()
+        pos = self._v_pos.copy()  # what the twin read
         touching = self._contacts(data)
         if negative:  # the backstop, over the obstacles measured for the minima
             for j, c in mk.seen(pk):
                 name = self.obstacle_names[j]
                 if c < 0.0 and (name not in touching or -c > touching[name][0]):
                     touching[name] = (-c, pos.copy())
-        self._fold_contacts(touching, t, pos)
+        if touching:
+            self._fold_contacts(touching, t, pos)
         return _sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
 
     def _check_compiled(self, data: mujoco.MjData) -> tuple[str, str] | None:
         """:meth:`check` by the compiled twin; the messages are made here."""
-        from auvsim import monitor_kernel as mk
-
-        pk = self._kernel
-        code = mk.check(pk.I, pk.F, float(data.time))
-        if code == mk.CHECK_OK:
+        mk, pk = self._mk, self._kernel
+        code = mk.check(pk.N, pk.F, data.time)
+        if code == 0:  # CHECK_OK
             return None
         if code == mk.CHECK_DIVERGED:
             return "diverged", f"the simulation state became non-finite at t = {data.time:.3f} s"
@@ -869,8 +860,7 @@ class Monitor:
 
     def _pull(self) -> None:
         """The compiled twin's accumulators into this object's (for :meth:`result`)."""
-        from auvsim import monitor_kernel as mk
-
+        mk = self._mk
         st = mk.state(self._kernel)
         self._n, self._t_obs, self._path = st["n"], st["t_obs"], st["path"]
         self._min_clear, self._min_clear_t = st["min_clear"], st["min_clear_t"]

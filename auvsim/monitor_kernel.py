@@ -5,8 +5,8 @@ and :class:`auvsim.flight.Recorder` (``sample``) are the reference: the function
 the same arithmetic, operation for operation in the same order, so they give the same
 bits (``tests/test_monitor_kernel.py`` checks them over random walks and a flight, and
 the six flight digests are unchanged). The state of a compiled monitor lives in two
-arrays, ``I`` (int64) and ``F`` (float64), packed by :func:`pack`; the compiled code
-reads ``MjData`` through pointers kept in ``I`` and calls MuJoCo's ``mj_geomDistance``
+arrays, ``N`` (int64) and ``F`` (float64), packed by :func:`pack`; the compiled code
+reads ``MjData`` through pointers kept in ``N`` and calls MuJoCo's ``mj_geomDistance``
 through its C symbol (resolved in ``libmujoco`` of the installed ``mujoco`` package).
 
 The twins of NumPy and CPython operations, each checked by test on this machine:
@@ -24,9 +24,9 @@ What stays in Python: the contact list (``data.ncon > 0``) and the contact event
 negative clearance (the backstop events), stop messages, a trajectory row's clearance
 whose minimum is zero or non-finite (NumPy's ``min`` decides signed-zero ties and NaN),
 the water velocity of a non-uniform or time-varying current (``velocity_at``, handed to
-the kernel in an array). :func:`pack` returns None (the monitor then runs in Python) for
-thruster actuators that are not contiguous, more than 128 thrusters, or a model with a
-body-attached obstacle mixed with the pruned ones beyond what the reference supports.
+the kernel in an array). :func:`pack` returns None (the monitor then runs in Python)
+without numba, for thruster actuators that are not one contiguous run, for more than 128
+thrusters, and in moving water for thruster sites that are not one contiguous run.
 """
 
 from __future__ import annotations
@@ -55,9 +55,9 @@ except ImportError:  # pragma: no cover - numba is installed with the project
 
 __all__ = ["AVAILABLE", "NO_OBSTACLE", "dist3", "pack"]
 
-NO_OBSTACLE = -(1 << 40)  # I[_MINK] before any observation ("" in the Python monitor)
+NO_OBSTACLE = -(1 << 40)  # N[_MINK] before any observation ("" in the Python monitor)
 
-# --- int header (I) --------------------------------------------------------------------
+# --- int header (N) --------------------------------------------------------------------
 (_MODEL, _DATA, _XPOS, _XQUAT, _QPOS, _NQ, _QVEL, _NV, _QACC, _WARN, _NWARN, _WSTRIDE,
  _FORCE, _SPEED, _CTRL, _NU, _SXMAT, _SXPOS, _GXPOS, _GXMAT, _FROMTO, _NOBS, _NHULL,
  _O_HULL, _O_OBSG, _NBALL, _O_BALLS, _NPLANE, _O_PLANES, _NALWAYS, _O_ALWAYS, _PRUNABLE,
@@ -287,118 +287,118 @@ if AVAILABLE:
     # ------------------------------------------------------------------ clearance
 
     @_jit
-    def _distance(I: np.ndarray, j: int) -> float:  # pragma: no cover - compiled
+    def _distance(N: np.ndarray, j: int) -> float:  # pragma: no cover - compiled
         """``Monitor._distance``: min over the hull geoms (Python ``min``)."""
-        og = I[I[_O_OBSG] + j]
-        oh = I[_O_HULL]
-        best = _geom_distance(I[_MODEL], I[_DATA], I[oh], og, DISTANCE_CAP, I[_FROMTO])
-        for i in range(1, I[_NHULL]):
-            c = _geom_distance(I[_MODEL], I[_DATA], I[oh + i], og, DISTANCE_CAP, I[_FROMTO])
+        og = N[N[_O_OBSG] + j]
+        oh = N[_O_HULL]
+        best = _geom_distance(N[_MODEL], N[_DATA], N[oh], og, DISTANCE_CAP, N[_FROMTO])
+        for i in range(1, N[_NHULL]):
+            c = _geom_distance(N[_MODEL], N[_DATA], N[oh + i], og, DISTANCE_CAP, N[_FROMTO])
             if c < best:
                 best = c
         return best
 
     @_jit
-    def _bounds_at(I: np.ndarray, F: np.ndarray, x: float, y: float,
+    def _bounds_at(N: np.ndarray, F: np.ndarray, x: float, y: float,
                    z: float) -> bool:  # pragma: no cover - compiled
         """``Monitor._bounds_at``: renew the anchor at ``(x, y, z)``."""
-        ngeom_x = carray(_f64(I[_GXPOS]), (1 << 30,))
-        ngeom_m = carray(_f64(I[_GXMAT]), (1 << 30,))
+        ngeom_x = carray(_f64(N[_GXPOS]), (1 << 30,))
+        ngeom_m = carray(_f64(N[_GXMAT]), (1 << 30,))
         r = F[_RHULL]
         lb, rad, spos = int(F[_O_LB]), int(F[_O_RAD]), int(F[_O_SPOS])
-        og = I[_O_OBSG]
-        for b in range(I[_NBALL]):
-            j = I[I[_O_BALLS] + b]
-            g = I[og + j]
+        og = N[_O_OBSG]
+        for b in range(N[_NBALL]):
+            j = N[N[_O_BALLS] + b]
+            g = N[og + j]
             cx, cy, cz = ngeom_x[3 * g], ngeom_x[3 * g + 1], ngeom_x[3 * g + 2]
             if not (cx == F[spos + 3 * j] and cy == F[spos + 3 * j + 1]
                     and cz == F[spos + 3 * j + 2]):
-                I[_ANCHOR] = 0
+                N[_ANCHOR] = 0
                 return False
             v = dist3(x, y, z, cx, cy, cz) - F[rad + j] - r - BOUND_SLACK
             F[lb + j] = DISTANCE_CAP if DISTANCE_CAP < v else v
-        for b in range(I[_NPLANE]):
-            j = I[I[_O_PLANES] + b]
-            g = I[og + j]
+        for b in range(N[_NPLANE]):
+            j = N[N[_O_PLANES] + b]
+            g = N[og + j]
             px, py, pz = ngeom_x[3 * g], ngeom_x[3 * g + 1], ngeom_x[3 * g + 2]
             if not (px == F[spos + 3 * j] and py == F[spos + 3 * j + 1]
                     and pz == F[spos + 3 * j + 2]):
-                I[_ANCHOR] = 0
+                N[_ANCHOR] = 0
                 return False
             v = (x - px) * ngeom_m[9 * g + 2] + (y - py) * ngeom_m[9 * g + 5] \
                 + (z - pz) * ngeom_m[9 * g + 8]
             v = v - r - BOUND_SLACK
             F[lb + j] = DISTANCE_CAP if DISTANCE_CAP < v else v
-        by, skipf = int(F[_O_BY]), I[_O_SKIPF]
-        nobs = I[_NOBS]
+        by, skipf = int(F[_O_BY]), N[_O_SKIPF]
+        nobs = N[_NOBS]
         for j in range(nobs):
-            I[skipf + j] = 0
-        nb = I[_NBALL] + I[_NPLANE]
+            N[skipf + j] = 0
+        nb = N[_NBALL] + N[_NPLANE]
         keys = np.empty(nb, dtype=np.int64)  # the bounded obstacles, balls then planes
         vals = np.empty(nb)
-        for b in range(I[_NBALL]):
-            keys[b] = I[I[_O_BALLS] + b]
-        for b in range(I[_NPLANE]):
-            keys[I[_NBALL] + b] = I[I[_O_PLANES] + b]
+        for b in range(N[_NBALL]):
+            keys[b] = N[N[_O_BALLS] + b]
+        for b in range(N[_NPLANE]):
+            keys[N[_NBALL] + b] = N[N[_O_PLANES] + b]
         for i in range(nb):
             j = keys[i]
             m = by_j = F[by + j]
             if 0.0 > by_j:  # max(by[j], 0.0)
                 m = 0.0
             if F[lb + j] - PRUNE_RADIUS > m:
-                I[skipf + j] = 1
+                N[skipf + j] = 1
             vals[i] = F[lb + j]
         na = 0
         for j in range(nobs):
-            if I[skipf + j] == 0:
-                I[I[_O_ACTIVE] + na] = j
+            if N[skipf + j] == 0:
+                N[N[_O_ACTIVE] + na] = j
                 na += 1
-        I[_NACTIVE] = na
+        N[_NACTIVE] = na
         order = np.argsort(vals, kind="mergesort")  # sorted(): stable, nearest bound first
         ns = 0
         for i in range(nb):
             j = keys[order[i]]
-            I[I[_O_ORDER] + i] = j
-            if I[skipf + j]:
-                I[I[_O_SKIP] + ns] = j
+            N[N[_O_ORDER] + i] = j
+            if N[skipf + j]:
+                N[N[_O_SKIP] + ns] = j
                 ns += 1
-        I[_NORDER] = nb
-        I[_NSKIP] = ns
-        F[_FLOOR] = F[lb + I[I[_O_SKIP]]] if ns else math.inf
+        N[_NORDER] = nb
+        N[_NSKIP] = ns
+        F[_FLOOR] = F[lb + N[N[_O_SKIP]]] if ns else math.inf
         F[_ANCH], F[_ANCH + 1], F[_ANCH + 2] = x, y, z
-        I[_ANCHOR] = 1
+        N[_ANCHOR] = 1
         return True
 
     @_jit
-    def _pose_finite(I: np.ndarray, x: float, y: float,
+    def _pose_finite(N: np.ndarray, x: float, y: float,
                      z: float) -> bool:  # pragma: no cover - compiled
-        q = carray(_f64(I[_XQUAT]), (4,))
+        q = carray(_f64(N[_XQUAT]), (4,))
         return math.isfinite(x + y + z + q[0] + q[1] + q[2] + q[3])
 
     @_jit
-    def _min_clearance(I: np.ndarray, F: np.ndarray) -> tuple[float, bool]:  # pragma: no cover
+    def _min_clearance(N: np.ndarray, F: np.ndarray) -> tuple[float, bool]:  # pragma: no cover
         """``Monitor._min_clearance``; ``(value, True)`` where Python must decide it
         (NumPy's min of a zero or a non-finite minimum)."""
-        p = carray(_f64(I[_XPOS]), (3,))
+        p = carray(_f64(N[_XPOS]), (3,))
         x, y, z = p[0], p[1], p[2]
         delta = math.inf
-        if I[_PRUNABLE] and _pose_finite(I, x, y, z):
-            if I[_ANCHOR]:
+        if N[_PRUNABLE] and _pose_finite(N, x, y, z):
+            if N[_ANCHOR]:
                 delta = dist3(x, y, z, F[_ANCH], F[_ANCH + 1], F[_ANCH + 2])
             if not delta <= PRUNE_RADIUS:
-                delta = 0.0 if _bounds_at(I, F, x, y, z) else math.inf
+                delta = 0.0 if _bounds_at(N, F, x, y, z) else math.inf
         if delta <= PRUNE_RADIUS:
             best = math.inf
-            for i in range(I[_NALWAYS]):
-                c = _distance(I, I[I[_O_ALWAYS] + i])
+            for i in range(N[_NALWAYS]):
+                c = _distance(N, N[N[_O_ALWAYS] + i])
                 if c < best:
                     best = c
             lb = int(F[_O_LB])
-            for i in range(I[_NORDER]):
-                j = I[I[_O_ORDER] + i]
+            for i in range(N[_NORDER]):
+                j = N[N[_O_ORDER] + i]
                 if F[lb + j] - delta > best:
                     break
-                c = _distance(I, j)
+                c = _distance(N, j)
                 if c < best:
                     best = c
             if best != 0.0 and math.isfinite(best):
@@ -407,8 +407,8 @@ if AVAILABLE:
         # every obstacle; NumPy's min where it is non-zero and finite with no NaN
         best = math.inf
         nan = False
-        for j in range(I[_NOBS]):
-            c = _distance(I, j)
+        for j in range(N[_NOBS]):
+            c = _distance(N, j)
             if c != c:
                 nan = True
             if c < best:
@@ -433,24 +433,24 @@ if AVAILABLE:
         return math.sqrt(ex * ex + ey * ey + ez * ez)
 
     @_jit
-    def _one(I: np.ndarray, F: np.ndarray, k: int, x: float, y: float,
+    def _one(N: np.ndarray, F: np.ndarray, k: int, x: float, y: float,
              z: float) -> float:  # pragma: no cover - compiled
-        if I[_LONE]:
+        if N[_LONE]:
             w = int(F[_O_W0])
             return dist3(x, y, z, F[w], F[w + 1], F[w + 2])
         return _seg_dist(F, k, x, y, z)
 
     @_jit
-    def _cross_track(I: np.ndarray, F: np.ndarray, x: float, y: float,
+    def _cross_track(N: np.ndarray, F: np.ndarray, x: float, y: float,
                      z: float) -> tuple[float, int]:  # pragma: no cover - compiled
-        """``NearestCache.__call__`` (:mod:`auvcommon.path`), its state in I and F."""
-        if I[_NC_HAS]:
-            k = I[_NC_K]
-            dk = _one(I, F, k, x, y, z)
+        """``NearestCache.__call__`` (:mod:`auvcommon.path`), its state in N and F."""
+        if N[_NC_HAS]:
+            k = N[_NC_K]
+            dk = _one(N, F, k, x, y, z)
             if dk <= F[_NC_SEC] - dist3(x, y, z, F[_NC_P0], F[_NC_P0 + 1], F[_NC_P0 + 2]):
                 return dk, k
-        nseg = I[_NSEG]
-        if I[_LONE]:
+        nseg = N[_NSEG]
+        if N[_LONE]:
             k = 0
             second = math.inf
         else:
@@ -492,52 +492,51 @@ if AVAILABLE:
                             second = v
             else:
                 second = math.inf
-        I[_NC_HAS] = 1
-        I[_NC_K] = k
+        N[_NC_HAS] = 1
+        N[_NC_K] = k
         F[_NC_P0], F[_NC_P0 + 1], F[_NC_P0 + 2] = x, y, z
         F[_NC_SEC] = second
-        return _one(I, F, k, x, y, z), k
+        return _one(N, F, k, x, y, z), k
 
     # ------------------------------------------------------------------ observe
 
     @_jit
-    def observe(I: np.ndarray, F: np.ndarray, t: float,
+    def observe(N: np.ndarray, F: np.ndarray, t: float,
                 dt: float) -> int:  # pragma: no cover - compiled
         """``Monitor.observe`` but the contacts: 1 where the clearance is negative (the
-        backstop's measured obstacles are flagged in ``I[_O_SEEN:]``), else 0."""
-        pv = carray(_f64(I[_XPOS]), (3,))
+        backstop's measured obstacles are flagged in ``N[_O_SEEN:]``), else 0."""
+        pv = carray(_f64(N[_XPOS]), (3,))
         x, y, z = pv[0], pv[1], pv[2]
-        F[_OUT_POS], F[_OUT_POS + 1], F[_OUT_POS + 2] = x, y, z
-        I[_N] += 1
+        N[_N] += 1
         F[_TOBS] += dt
-        if I[_HAS_PREV]:
+        if N[_HAS_PREV]:
             F[_PATH] += dist3(x, y, z, F[_PREV], F[_PREV + 1], F[_PREV + 2])
         F[_PREV], F[_PREV + 1], F[_PREV + 2] = x, y, z
-        I[_HAS_PREV] = 1
+        N[_HAS_PREV] = 1
 
         # clearance (Monitor._observe_clearance)
-        finite = _pose_finite(I, x, y, z)
-        by, seen, seenc = int(F[_O_BY]), I[_O_SEEN], int(F[_O_SEENC])
-        nobs = I[_NOBS]
-        pruned = finite and I[_PRUNABLE] != 0
+        finite = _pose_finite(N, x, y, z)
+        by, seen, seenc = int(F[_O_BY]), N[_O_SEEN], int(F[_O_SEENC])
+        nobs = N[_NOBS]
+        pruned = finite and N[_PRUNABLE] != 0
         delta = 0.0
         if pruned:
             delta = math.inf
-            if I[_ANCHOR]:
+            if N[_ANCHOR]:
                 delta = dist3(x, y, z, F[_ANCH], F[_ANCH + 1], F[_ANCH + 2])
             if not delta <= PRUNE_RADIUS:
-                pruned = _bounds_at(I, F, x, y, z)
+                pruned = _bounds_at(N, F, x, y, z)
                 delta = 0.0
         for j in range(nobs):
-            I[seen + j] = 0
+            N[seen + j] = 0
         c_min = math.inf
         k = -1
         first = True
-        na = I[_NACTIVE] if pruned else nobs
+        na = N[_NACTIVE] if pruned else nobs
         for i in range(na):
-            j = I[I[_O_ACTIVE] + i] if pruned else i
-            c = _distance(I, j)
-            I[seen + j] = 1
+            j = N[N[_O_ACTIVE] + i] if pruned else i
+            c = _distance(N, j)
+            N[seen + j] = 1
             F[seenc + j] = c
             if c < F[by + j]:
                 F[by + j] = c
@@ -546,25 +545,25 @@ if AVAILABLE:
                 first = False
         if pruned and not F[_FLOOR] - delta > c_min:
             lb = int(F[_O_LB])
-            for i in range(I[_NSKIP]):
-                j = I[I[_O_SKIP] + i]
+            for i in range(N[_NSKIP]):
+                j = N[N[_O_SKIP] + i]
                 if F[lb + j] - delta > c_min:
                     break
-                c = _distance(I, j)
+                c = _distance(N, j)
                 if c < c_min or (c == c_min and j < k):
                     c_min, k = c, j
         if c_min < F[_MINC]:
             F[_MINC], F[_MINC_T] = c_min, t
-            I[_MINK] = k
+            N[_MINK] = k
 
         # cross-track
-        ct, seg = _cross_track(I, F, x, y, z)
+        ct, seg = _cross_track(N, F, x, y, z)
         F[_CTSQ] += ct * ct
         if ct > F[_CTMAX]:
             F[_CTMAX] = ct
 
         # inspection points
-        ni = I[_NINSP]
+        ni = N[_NINSP]
         if ni:
             ip, imin = int(F[_O_IPOS]), int(F[_O_IMIN])
             d2 = np.empty(ni)
@@ -589,17 +588,17 @@ if AVAILABLE:
                             F[ir + j] = t
 
         # energy and saturation
-        nu = I[_NU]
-        force = carray(_f64(I[_FORCE]), (nu,))
-        speed = carray(_f64(I[_SPEED]), (nu,))
-        ctrl = carray(_f64(I[_CTRL]), (nu,))
+        nu = N[_NU]
+        force = carray(_f64(N[_FORCE]), (nu,))
+        speed = carray(_f64(N[_SPEED]), (nu,))
+        ctrl = carray(_f64(N[_CTRL]), (nu,))
         u = np.empty(nu)
-        water = I[_WATER]
+        water = N[_WATER]
         if water == WATER_STILL:
             for i in range(nu):
                 u[i] = speed[i]
         else:
-            sx = carray(_f64(I[_SXMAT]), (nu, 3, 3))
+            sx = carray(_f64(N[_SXMAT]), (nu, 3, 3))
             g = int(F[_O_GEAR])
             axis = np.empty((nu, 3))
             for i in range(nu):
@@ -624,7 +623,7 @@ if AVAILABLE:
         for i in range(nu):
             tmp[i] = abs(force[i])
         F[_IMPULSE] += _pairwise8(tmp, nu) * dt
-        if I[_ELEC_ON]:
+        if N[_ELEC_ON]:
             for i in range(nu):
                 tmp[i] = _current_for_thrust(F, force[i])
             amps = _pairwise8(tmp, nu)
@@ -650,63 +649,63 @@ if AVAILABLE:
                         F[sat + i] += (1.0 if s else 0.0) * dt
 
         # what a trajectory row of this state records
-        qpos = carray(_i64(I[_QPOS]), (I[_NQ],))
-        lq = I[_O_LASTQ]
-        for i in range(I[_NQ]):
-            I[lq + i] = qpos[i]
-        I[_LAST] = 1
-        I[_LAST_HASC] = 1 if (finite and c_min != 0.0 and math.isfinite(c_min)) else 0
+        qpos = carray(_i64(N[_QPOS]), (N[_NQ],))
+        lq = N[_O_LASTQ]
+        for i in range(N[_NQ]):
+            N[lq + i] = qpos[i]
+        N[_LAST] = 1
+        N[_LAST_HASC] = 1 if (finite and c_min != 0.0 and math.isfinite(c_min)) else 0
         F[_LAST_C], F[_LAST_CT] = c_min, ct
         F[_OUT_C], F[_OUT_CT] = c_min, ct
-        I[_OUT_K], I[_OUT_SEG] = k, seg
+        N[_OUT_K], N[_OUT_SEG] = k, seg
         return 1 if c_min < 0.0 else 0
 
     @_jit
-    def check(I: np.ndarray, F: np.ndarray, t: float) -> int:  # pragma: no cover
+    def check(N: np.ndarray, F: np.ndarray, t: float) -> int:  # pragma: no cover
         """``Monitor.check``'s decision: a CHECK_* code (0: go on)."""
-        for addr, n in ((I[_QPOS], I[_NQ]), (I[_QVEL], I[_NV]), (I[_QACC], I[_NV])):
+        for addr, n in ((N[_QPOS], N[_NQ]), (N[_QVEL], N[_NV]), (N[_QACC], N[_NV])):
             a = carray(_f64(addr), (n,))
             for i in range(n):
                 if not math.isfinite(a[i]):
                     return CHECK_DIVERGED
-        w = carray(_i32(I[_WARN]), (I[_NWARN] * I[_WSTRIDE],))
-        w0 = I[_O_WARN0]
-        for i in range(I[_NWARN]):
-            if w[i * I[_WSTRIDE]] > I[w0 + i]:
+        w = carray(_i32(N[_WARN]), (N[_NWARN] * N[_WSTRIDE],))
+        w0 = N[_O_WARN0]
+        for i in range(N[_NWARN]):
+            if w[i * N[_WSTRIDE]] > N[w0 + i]:
                 return CHECK_WARNING
-        if I[_HAS_TL] and t >= F[_TL]:
+        if N[_HAS_TL] and t >= F[_TL]:
             return CHECK_TIME
         F[_TOK] = t
         return CHECK_OK
 
     @_jit
-    def row_values(I: np.ndarray, F: np.ndarray) -> tuple[float, float, bool]:  # pragma: no cover
+    def row_values(N: np.ndarray, F: np.ndarray) -> tuple[float, float, bool]:  # pragma: no cover
         """``Monitor.clearance_and_cross_track``: ``(clearance, cross-track, python)``;
         ``python``: the clearance is NumPy's min of every obstacle, left to Python."""
-        qpos = carray(_i64(I[_QPOS]), (I[_NQ],))
-        same = I[_LAST] != 0
+        qpos = carray(_i64(N[_QPOS]), (N[_NQ],))
+        same = N[_LAST] != 0
         if same:
-            lq = I[_O_LASTQ]
-            for i in range(I[_NQ]):
-                if qpos[i] != I[lq + i]:
+            lq = N[_O_LASTQ]
+            for i in range(N[_NQ]):
+                if qpos[i] != N[lq + i]:
                     same = False
                     break
         if same:
-            if I[_LAST_HASC]:
+            if N[_LAST_HASC]:
                 return F[_LAST_C], F[_LAST_CT], False
-            c, py = _min_clearance(I, F)
+            c, py = _min_clearance(N, F)
             return c, F[_LAST_CT], py
-        p = carray(_f64(I[_XPOS]), (3,))
-        ct, _ = _cross_track(I, F, p[0], p[1], p[2])
-        c, py = _min_clearance(I, F)
+        p = carray(_f64(N[_XPOS]), (3,))
+        ct, _ = _cross_track(N, F, p[0], p[1], p[2])
+        c, py = _min_clearance(N, F)
         return c, ct, py
 
     @_jit
-    def record(I: np.ndarray, F: np.ndarray, R: np.ndarray, n: int,
+    def record(N: np.ndarray, F: np.ndarray, R: np.ndarray, n: int,
                t: float) -> bool:  # pragma: no cover - compiled
         """One trajectory row (``Recorder.sample``) but leg, mode and pos_ref, written
         through the column addresses in ``R``; True where Python must set the clearance."""
-        c, ct, py = row_values(I, F)
+        c, ct, py = row_values(N, F)
         nq, nv, nu = R[1], R[2], R[3]
         qpos = carray(_f64(R[4]), (nq,))
         qvel = carray(_f64(R[5]), (nv,))
@@ -747,15 +746,18 @@ def _addr(a: np.ndarray) -> int:
 
 
 class Packed:
-    """The compiled state of one :class:`~auvsim.monitor.Monitor` (arrays ``I`` and
+    """The compiled state of one :class:`~auvsim.monitor.Monitor` (arrays ``N`` and
     ``F``), bound to one ``MjData`` at a time."""
 
-    def __init__(self, I: np.ndarray, F: np.ndarray, keep: list[np.ndarray],
+    def __init__(self, N: np.ndarray, F: np.ndarray, keep: list[np.ndarray],
                  water: int) -> None:
-        self.I, self.F = I, F
-        self.keep = keep  # arrays whose addresses I holds
+        self.N, self.F = N, F
+        self.keep = keep  # arrays whose addresses N holds
         self.water = water
+        self.given_water = water == WATER_GIVEN
         self.data: mujoco.MjData | None = None
+        self.out_f = F[_OUT_C : _OUT_CT + 1]  # the last observation's clearance, cross-track
+        self.out_i = N[_OUT_K : _OUT_SEG + 1]  # and its nearest obstacle and segment
 
 
 def pack(mon: Any) -> Packed | None:
@@ -845,27 +847,27 @@ def pack(mon: Any) -> Packed | None:
             xp, fp, slopes, last = table
             fl[o_key] = fblock([*xp, *fp, *slopes, 0.0])
             fl[n_key] = float(last + 1)
-    I = np.array(ints, dtype=np.int64)
+    N = np.array(ints, dtype=np.int64)
     F = np.array(fl, dtype=np.float64)
     fromto = np.zeros(6)
-    I[_FROMTO] = _addr(fromto)
-    packed = Packed(I, F, [fromto], water)
+    N[_FROMTO] = _addr(fromto)
+    packed = Packed(N, F, [fromto], water)
     reset(packed)
     return packed
 
 
 def reset(pk: Packed) -> None:
     """Forget every observation (``Monitor._reset_accumulators``)."""
-    I, F = pk.I, pk.F
+    N, F = pk.N, pk.F
     for k in (_N, _ANCHOR, _LAST, _LAST_HASC, _HAS_PREV, _NACTIVE, _NSKIP,
               _NORDER):
-        I[k] = 0
-    I[_MINK] = NO_OBSTACLE
+        N[k] = 0
+    N[_MINK] = NO_OBSTACLE
     for k in (_TOBS, _PATH, _MINC_T, _CTSQ, _CTMAX, _ENERGY, _IMPULSE, _ELEC, _HOTEL,
               _SATANY):
         F[k] = 0.0
     F[_MINC] = math.inf
-    nobs, nu, ni = int(I[_NOBS]), int(I[_NU]), int(I[_NINSP])
+    nobs, nu, ni = int(N[_NOBS]), int(N[_NU]), int(N[_NINSP])
     F[int(F[_O_BY]) : int(F[_O_BY]) + nobs] = math.inf
     F[int(F[_O_SAT]) : int(F[_O_SAT]) + nu] = 0.0
     F[int(F[_O_IMIN]) : int(F[_O_IMIN]) + ni] = math.inf
@@ -875,36 +877,36 @@ def reset(pk: Packed) -> None:
 
 def bind(pk: Packed, mon: Any, data: mujoco.MjData) -> None:
     """Point ``pk`` at ``data`` (its buffers never move); the anchor is renewed on it."""
-    I = pk.I
+    N = pk.N
     body, act = mon.vehicle_body, mon._act
-    I[_MODEL], I[_DATA] = int(mon.model._address), int(data._address)
-    I[_XPOS] = _addr(data.xpos) + 8 * 3 * body
-    I[_XQUAT] = _addr(data.xquat) + 8 * 4 * body
-    I[_QPOS], I[_QVEL], I[_QACC] = _addr(data.qpos), _addr(data.qvel), _addr(data.qacc)
+    N[_MODEL], N[_DATA] = int(mon.model._address), int(data._address)
+    N[_XPOS] = _addr(data.xpos) + 8 * 3 * body
+    N[_XQUAT] = _addr(data.xquat) + 8 * 4 * body
+    N[_QPOS], N[_QVEL], N[_QACC] = _addr(data.qpos), _addr(data.qvel), _addr(data.qacc)
     w = data.warning.number
-    I[_WARN], I[_WSTRIDE] = _addr(w), w.strides[0] // 4
-    I[_FORCE] = _addr(data.actuator_force) + 8 * act.start
-    I[_SPEED] = _addr(data.actuator_velocity) + 8 * act.start
-    I[_CTRL] = _addr(data.ctrl) + 8 * act.start
+    N[_WARN], N[_WSTRIDE] = _addr(w), w.strides[0] // 4
+    N[_FORCE] = _addr(data.actuator_force) + 8 * act.start
+    N[_SPEED] = _addr(data.actuator_velocity) + 8 * act.start
+    N[_CTRL] = _addr(data.ctrl) + 8 * act.start
     ss = mon._site_slice
     if ss is not None:
-        I[_SXMAT] = _addr(data.site_xmat) + 8 * 9 * ss.start
-        I[_SXPOS] = _addr(data.site_xpos) + 8 * 3 * ss.start
-    I[_GXPOS], I[_GXMAT] = _addr(data.geom_xpos), _addr(data.geom_xmat)
-    I[_ANCHOR] = 0
-    I[_LAST] = 0
+        N[_SXMAT] = _addr(data.site_xmat) + 8 * 9 * ss.start
+        N[_SXPOS] = _addr(data.site_xpos) + 8 * 3 * ss.start
+    N[_GXPOS], N[_GXMAT] = _addr(data.geom_xpos), _addr(data.geom_xmat)
+    N[_ANCHOR] = 0
+    N[_LAST] = 0
     pk.data = data
 
 
 def start(pk: Packed, warn0: np.ndarray, t_ok: float, prev: list[float]) -> None:
     """``Monitor.start``: reset, the warning baseline, the first position."""
     reset(pk)
-    I, F = pk.I, pk.F
-    o = int(I[_O_WARN0])
-    I[o : o + len(warn0)] = warn0
+    N, F = pk.N, pk.F
+    o = int(N[_O_WARN0])
+    N[o : o + len(warn0)] = warn0
     F[_TOK] = t_ok
     F[_PREV : _PREV + 3] = prev
-    I[_HAS_PREV] = 1
+    N[_HAS_PREV] = 1
 
 
 def set_water(pk: Packed, water: np.ndarray) -> None:
@@ -913,33 +915,26 @@ def set_water(pk: Packed, water: np.ndarray) -> None:
     pk.F[o : o + water.size] = water.ravel()
 
 
-def sample_out(pk: Packed) -> tuple[list[float], float, float, int, int]:
-    """The last observation's ``(position, clearance, cross-track, k, segment)``."""
-    F, I = pk.F, pk.I
-    return (F[_OUT_POS : _OUT_POS + 3].tolist(), float(F[_OUT_C]), float(F[_OUT_CT]),
-            int(I[_OUT_K]), int(I[_OUT_SEG]))
-
-
 def seen(pk: Packed) -> list[tuple[int, float]]:
     """The obstacles the last observation measured for its minima, with their distances."""
-    I, F = pk.I, pk.F
-    n = int(I[_NOBS])
-    flags = I[int(I[_O_SEEN]) : int(I[_O_SEEN]) + n].tolist()
+    N, F = pk.N, pk.F
+    n = int(N[_NOBS])
+    flags = N[int(N[_O_SEEN]) : int(N[_O_SEEN]) + n].tolist()
     vals = F[int(F[_O_SEENC]) : int(F[_O_SEENC]) + n].tolist()
     return [(j, vals[j]) for j in range(n) if flags[j]]
 
 
 def state(pk: Packed) -> dict[str, Any]:
     """The accumulators as the Python monitor keeps them (for ``result``)."""
-    I, F = pk.I, pk.F
-    nobs, nu, ni = int(I[_NOBS]), int(I[_NU]), int(I[_NINSP])
+    N, F = pk.N, pk.F
+    nobs, nu, ni = int(N[_NOBS]), int(N[_NU]), int(N[_NINSP])
     def fs(key: int, n: int) -> list[float]:
         o = int(F[key])
         return F[o : o + n].tolist()
     return {
-        "n": int(I[_N]), "t_obs": float(F[_TOBS]), "path": float(F[_PATH]),
+        "n": int(N[_N]), "t_obs": float(F[_TOBS]), "path": float(F[_PATH]),
         "min_clear": float(F[_MINC]), "min_clear_t": float(F[_MINC_T]),
-        "min_clear_k": int(I[_MINK]), "by": fs(_O_BY, nobs), "ct_sq": float(F[_CTSQ]),
+        "min_clear_k": int(N[_MINK]), "by": fs(_O_BY, nobs), "ct_sq": float(F[_CTSQ]),
         "ct_max": float(F[_CTMAX]), "energy": float(F[_ENERGY]),
         "impulse": float(F[_IMPULSE]), "elec": float(F[_ELEC]), "hotel": float(F[_HOTEL]),
         "sat_any": float(F[_SATANY]), "sat": fs(_O_SAT, nu), "insp_min2": fs(_O_IMIN, ni),
