@@ -562,8 +562,7 @@ def fly(flight: Flight, *, quiet: bool = True,
                     mujoco.mj_kinematics(model, data)
                     mujoco.mj_collision(model, data)
                 # the start is observed too (a vehicle placed inside a cage is a contact)
-                monitor.observe(data, control_dt if step > 0 else 0.0)
-                stop = monitor.check(data)
+                stop = monitor.observe_check(data, control_dt if step > 0 else 0.0)
                 c1 = clock()
                 spent["monitor"] += c1 - c0
                 if stop is not None:

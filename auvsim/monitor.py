@@ -827,23 +827,47 @@ class Monitor:
         negative = mk.observe(pk.N, pk.F, t, dt)
         c_min, ct = pk.out_f.tolist()
         k, seg = pk.out_i.tolist()
+        touching = self._compiled_contacts(data, t, negative)
+        return _sample(t, self._v_pos.copy(), c_min, self.obstacle_names[k], ct, seg,
+                       touching)
+
+    def observe_check(self, data: mujoco.MjData, dt: float) -> tuple[str, str] | None:
+        """:meth:`observe` (its :class:`Sample` not made) then :meth:`check`: what the
+        flight loop does at every control update, in one call of the compiled twin."""
+        pk = self._kernel
+        if pk is None or data is not self._data:
+            self.observe(data, dt)
+            return self.check(data)
+        t = data.time
+        if pk.given_water and self.current is not None:
+            self._mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, t))
+        code = self._mk.observe_check(pk.N, pk.F, t, dt)
+        if code & 1 or data.ncon:
+            self._compiled_contacts(data, t, code & 1)
+        return None if code < 4 else self._check_message(data, code >> 2)
+
+    def _compiled_contacts(self, data: mujoco.MjData, t: float, negative: int) -> bool:
+        """After the twin's observation: the contact list and the backstop's events."""
         pos = self._v_pos.copy()  # what the twin read
         touching = self._contacts(data)
         if negative:  # the backstop, over the obstacles measured for the minima
-            for j, c in mk.seen(pk):
+            for j, c in self._mk.seen(self._kernel):
                 name = self.obstacle_names[j]
                 if c < 0.0 and (name not in touching or -c > touching[name][0]):
                     touching[name] = (-c, pos.copy())
         if touching:
             self._fold_contacts(touching, t, pos)
-        return _sample(t, pos, c_min, self.obstacle_names[k], ct, seg, bool(touching))
+        return bool(touching)
 
     def _check_compiled(self, data: mujoco.MjData) -> tuple[str, str] | None:
-        """:meth:`check` by the compiled twin; the messages are made here."""
+        """:meth:`check` by the compiled twin."""
+        pk = self._kernel
+        code = self._mk.check(pk.N, pk.F, data.time)
+        return None if code == 0 else self._check_message(data, code)
+
+    def _check_message(self, data: mujoco.MjData, code: int) -> tuple[str, str]:
+        """The stop of a non-zero CHECK_* code of the twin."""
         mk, pk = self._mk, self._kernel
-        code = mk.check(pk.N, pk.F, data.time)
-        if code == 0:  # CHECK_OK
-            return None
         if code == mk.CHECK_DIVERGED:
             return "diverged", f"the simulation state became non-finite at t = {data.time:.3f} s"
         if code == mk.CHECK_WARNING:

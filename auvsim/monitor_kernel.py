@@ -63,7 +63,7 @@ NO_OBSTACLE = -(1 << 40)  # N[_MINK] before any observation ("" in the Python mo
  _O_HULL, _O_OBSG, _NBALL, _O_BALLS, _NPLANE, _O_PLANES, _NALWAYS, _O_ALWAYS, _PRUNABLE,
  _ANCHOR, _NORDER, _O_ORDER, _NSKIP, _O_SKIP, _O_SKIPF, _O_SEEN, _NSEG, _LONE, _NC_HAS,
  _NC_K, _NINSP, _WATER, _LAST, _LAST_HASC, _O_LASTQ, _O_WARN0, _N, _MINK, _HAS_TL,
- _HAS_PREV, _OUT_K, _OUT_SEG, _OUT_TOUCH, _ELEC_ON, _O_ACTIVE, _NACTIVE, _LAST_DATA,
+ _HAS_PREV, _OUT_K, _OUT_SEG, _O_FSKIP, _ELEC_ON, _O_ACTIVE, _NACTIVE, _SPARE,
  _IHEAD) = range(61)
 
 # --- float header (F) ------------------------------------------------------------------
@@ -72,7 +72,7 @@ NO_OBSTACLE = -(1 << 40)  # N[_MINK] before any observation ("" in the Python mo
  _NC_SEC, _LAST_C, _LAST_CT, _OUT_C, _OUT_CT, _OUT_POS, _FON, _RON, _FCMD, _RCMD,
  _O_BY, _O_LB, _O_RAD, _O_SPOS, _O_SEENC, _O_CLO, _O_CHI, _O_GEAR, _O_SAT, _O_IPOS,
  _O_IMIN, _O_IWITHIN, _O_IREACH, _O_SEGD, _O_W0, _O_TF, _NTF, _O_TR, _NTR, _O_TC, _NTC,
- _O_WATER, _O_VEL, _O_SCR, _FHEAD) = (
+ _O_WATER, _O_VEL, _O_FB, _FHEAD) = (
     0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 25, 26, 29,
     30, 31, 32, 33, 34, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52,
     53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65)
@@ -370,6 +370,36 @@ if AVAILABLE:
         return True
 
     @_jit
+    def _fresh_bounds(N: np.ndarray, F: np.ndarray, x: float, y: float,
+                      z: float) -> None:  # pragma: no cover - compiled
+        """Each bounded obstacle's lower bound at ``(x, y, z)`` (as :func:`_bounds_at`, the
+        anchor's static positions) into ``F[_O_FB:]``, and ``N[_O_FSKIP + j] = 1`` where
+        it exceeds max(its minimum so far, 0)."""
+        gm = carray(_f64(N[_GXMAT]), (1 << 30,))
+        r = F[_RHULL]
+        rad, spos, by, fb = int(F[_O_RAD]), int(F[_O_SPOS]), int(F[_O_BY]), int(F[_O_FB])
+        og, fskip = N[_O_OBSG], N[_O_FSKIP]
+        for b in range(N[_NBALL] + N[_NPLANE]):
+            if b < N[_NBALL]:
+                j = N[N[_O_BALLS] + b]
+                v = dist3(x, y, z, F[spos + 3 * j], F[spos + 3 * j + 1],
+                          F[spos + 3 * j + 2]) - F[rad + j] - r - BOUND_SLACK
+            else:
+                j = N[N[_O_PLANES] + b - N[_NBALL]]
+                g = N[og + j]
+                v = (x - F[spos + 3 * j]) * gm[9 * g + 2] \
+                    + (y - F[spos + 3 * j + 1]) * gm[9 * g + 5] \
+                    + (z - F[spos + 3 * j + 2]) * gm[9 * g + 8]
+                v = v - r - BOUND_SLACK
+            v = DISTANCE_CAP if DISTANCE_CAP < v else v
+            F[fb + j] = v
+            m = F[by + j]
+            if 0.0 > m:
+                m = 0.0
+            if v > m:
+                N[fskip + j] = 1
+
+    @_jit
     def _pose_finite(N: np.ndarray, x: float, y: float,
                      z: float) -> bool:  # pragma: no cover - compiled
         q = carray(_f64(N[_XQUAT]), (4,))
@@ -527,14 +557,25 @@ if AVAILABLE:
             if not delta <= PRUNE_RADIUS:
                 pruned = _bounds_at(N, F, x, y, z)
                 delta = 0.0
+        # The anchor is kept as the Python monitor keeps it (rows use it), but the skip is
+        # decided on each obstacle's bound at this very position, b_j(x) (the anchor's
+        # proof with rho = 0): skipped while b_j(x) > max(its minimum so far, 0), so
+        # neither its minimum nor the backstop can change; a skipped obstacle is measured
+        # where b_j(x) <= the minimum so far, so the overall minimum (its value and its
+        # first obstacle on ties) is that of all obstacles: the Python monitor's, which
+        # measures a superset of these.
+        fskip, fb = N[_O_FSKIP], int(F[_O_FB])
         for j in range(nobs):
             N[seen + j] = 0
+            N[fskip + j] = 0
+        if pruned:
+            _fresh_bounds(N, F, x, y, z)
         c_min = math.inf
         k = -1
         first = True
-        na = N[_NACTIVE] if pruned else nobs
-        for i in range(na):
-            j = N[N[_O_ACTIVE] + i] if pruned else i
+        for j in range(nobs):
+            if N[fskip + j]:
+                continue
             c = _distance(N, j)
             N[seen + j] = 1
             F[seenc + j] = c
@@ -543,15 +584,19 @@ if AVAILABLE:
             if first or c < c_min:  # Python's min, and the first index of its value
                 c_min, k = c, j
                 first = False
-        if pruned and not F[_FLOOR] - delta > c_min:
-            lb = int(F[_O_LB])
-            for i in range(N[_NSKIP]):
-                j = N[N[_O_SKIP] + i]
-                if F[lb + j] - delta > c_min:
+        if pruned:
+            while True:  # the skipped ones that could be below it, nearest bound first
+                jb = -1
+                for j in range(nobs):
+                    if N[fskip + j] == 1 and F[fb + j] <= c_min and (
+                            jb < 0 or F[fb + j] < F[fb + jb]):
+                        jb = j
+                if jb < 0:
                     break
-                c = _distance(N, j)
-                if c < c_min or (c == c_min and j < k):
-                    c_min, k = c, j
+                N[fskip + jb] = 2  # measured
+                c = _distance(N, jb)
+                if c < c_min or (c == c_min and jb < k):
+                    c_min, k = c, jb
         if c_min < F[_MINC]:
             F[_MINC], F[_MINC_T] = c_min, t
             N[_MINK] = k
@@ -679,6 +724,14 @@ if AVAILABLE:
         return CHECK_OK
 
     @_jit
+    def observe_check(N: np.ndarray, F: np.ndarray, t: float,
+                      dt: float) -> int:  # pragma: no cover - compiled
+        """:func:`observe` then :func:`check` of the same state: ``4 * check code +
+        observe's``."""
+        negative = observe(N, F, t, dt)
+        return 4 * check(N, F, t) + negative
+
+    @_jit
     def row_values(N: np.ndarray, F: np.ndarray) -> tuple[float, float, bool]:  # pragma: no cover
         """``Monitor.clearance_and_cross_track``: ``(clearance, cross-track, python)``;
         ``python``: the clearance is NumPy's min of every obstacle, left to Python."""
@@ -738,7 +791,7 @@ if AVAILABLE:
         return py
 
 else:  # pragma: no cover
-    observe = check = row_values = record = dist3 = None
+    observe = check = observe_check = row_values = record = dist3 = None
 
 
 def _addr(a: np.ndarray) -> int:
@@ -799,6 +852,7 @@ def pack(mon: Any) -> Packed | None:
     ints[_O_SKIPF] = iblock([0] * nobs)
     ints[_O_SEEN] = iblock([0] * nobs)
     ints[_O_ACTIVE] = iblock([0] * nobs)
+    ints[_O_FSKIP] = iblock([0] * nobs)
     ints[_O_LASTQ] = iblock([0] * nq)
     ints[_O_WARN0] = iblock([0] * nwarn)
     ints[_NQ], ints[_NV], ints[_NU], ints[_NOBS], ints[_NHULL] = nq, nv, nu, nobs, nhull
@@ -825,6 +879,7 @@ def pack(mon: Any) -> Packed | None:
     fl[_O_RAD] = fblock([mon._radius.get(j, 0.0) for j in range(nobs)])
     fl[_O_SPOS] = fblock([v for j in range(nobs) for v in mon._static_pos.get(j, [0.0] * 3)])
     fl[_O_SEENC] = fblock([0.0] * nobs)
+    fl[_O_FB] = fblock([0.0] * nobs)
     fl[_O_CLO] = fblock(mon._ctrl_lo.tolist())
     fl[_O_CHI] = fblock(mon._ctrl_hi.tolist())
     fl[_O_GEAR] = fblock(mon._gear_lin.ravel().tolist())

@@ -169,6 +169,7 @@ def test_compiled_monitor_and_recorder_are_the_python_ones_along_random_walks(cu
     kw = dict(current=CURRENTS[current], thrusters=curve, hotel_load_w=20.0)
     hulls = ("hull", "mast") if current == "uniform" else ("hull",)
     py, co = _monitor(m, hulls, **kw), _monitor(m, hulls, compiled=True, **kw)
+    both = _monitor(m, hulls, compiled=True, **kw)  # observe_check, the flight loop's call
     assert py._kernel is None and co._kernel is not None
     assert co._kernel.water == {"still": mk.WATER_STILL, "uniform": mk.WATER_UNIFORM,
                                 "power-law": mk.WATER_GIVEN}[current]
@@ -177,8 +178,8 @@ def test_compiled_monitor_and_recorder_are_the_python_ones_along_random_walks(cu
     p = np.array([-2.0, -2.0, -20.0])
     d.qpos[:3] = p
     mujoco.mj_forward(m, d)
-    py.start(d)
-    co.start(d)
+    for mon in (py, co, both):
+        mon.start(d)
     ref = None
     contacts = 0
     for step in range(700):
@@ -199,9 +200,11 @@ def test_compiled_monitor_and_recorder_are_the_python_ones_along_random_walks(cu
         dt = 0.04 if step else 0.0
         if d.ncon:
             contacts += 1
-            assert py.observe_contacts(d, d.time) == co.observe_contacts(d, d.time)
+            assert py.observe_contacts(d, d.time) == co.observe_contacts(d, d.time) == \
+                both.observe_contacts(d, d.time)
+        stop = both.observe_check(d, dt)
         _same_sample(py.observe(d, dt), co.observe(d, dt))
-        assert py.check(d) == co.check(d)
+        assert py.check(d) == co.check(d) == stop
         for mon in (py, co):  # a trajectory row at the same state, then after a move
             assert mon.clearance_and_cross_track(d) is not None
         a, b = py.clearance_and_cross_track(d), co.clearance_and_cross_track(d)
@@ -218,11 +221,12 @@ def test_compiled_monitor_and_recorder_are_the_python_ones_along_random_walks(cu
     # a NaN state: measured in full, and both stop
     d.qpos[0] = math.nan
     mujoco.mj_kinematics(m, d)
+    stop = both.observe_check(d, 0.04)
     _same_sample(py.observe(d, 0.04), co.observe(d, 0.04))
-    assert py.check(d) == co.check(d) and py.check(d)[0] == "diverged"
+    assert py.check(d) == co.check(d) == stop and stop[0] == "diverged"
     rp.sample(d, ref, 0)
     rc.sample(d, ref, 0)
-    assert repr(py.result(d)) == repr(co.result(d))
+    assert repr(py.result(d)) == repr(co.result(d)) == repr(both.result(d))
     res = co.result(d)
     assert res.contacts > 0 and res.inspection_points_reached > 0 and res.saturation_time_s > 0
     assert res.thruster_electrical_j > 0
