@@ -185,7 +185,7 @@ class Recorder:
         a0 = int(self._acts[0]) if nu else 0
         # the compiled row: the monitor's twin and contiguous thrusters (as the monitor's)
         self._rec: np.ndarray | None = (
-            np.zeros(20, dtype=np.int64)
+            np.zeros(23, dtype=np.int64)
             if compiled and monitor._kernel is not None and nu
             and np.array_equal(self._acts, np.arange(a0, a0 + nu)) else None)
 
@@ -199,8 +199,11 @@ class Recorder:
                    data.qvel.ctypes.data, data.ctrl.ctypes.data + 8 * a0,
                    data.actuator_force.ctypes.data + 8 * a0, self._qa, self._da]
         b = self._buf
-        r[10:20] = [b[k].ctypes.data for k in ("t", "qpos", "qvel", "ctrl", "pos", "speed",
-                                               "clearance", "cross_track", "thrust", "yaw")]
+        r[10:23] = [b[k].ctypes.data for k in ("t", "qpos", "qvel", "ctrl", "pos", "speed",
+                                               "clearance", "cross_track", "thrust", "yaw",
+                                               "leg", "mode", "pos_ref")]
+        r[0] = len(b["t"])  # the capacity
+        self._ref_col = b["pos_ref"]
 
     def _bind(self, data: mujoco.MjData) -> None:
         qa, da, acts = self._qa, self._da, self._acts
@@ -223,6 +226,18 @@ class Recorder:
 
     def sample(self, data: mujoco.MjData, ref: GuidanceOutput | None, mode: int) -> None:
         """One row: the state in ``data``, the last guidance reference and mode."""
+        rec, mon = self._rec, self._monitor
+        if rec is not None and data is self._data and data is mon._data and self.n < rec[0]:
+            n = self.n
+            pk = mon._kernel
+            # the twin writes the row but pos_ref (leg -1: no reference, pos_ref = pos)
+            if mon._mk.record(pk.N, pk.F, rec, n, data.time,
+                              -1 if ref is None else ref.segment, mode):
+                self._buf["clearance"][n] = float(np.array(mon._clearance(data)).min())
+            if ref is not None:
+                self._ref_col[n] = ref.position_ref
+            self.n = n + 1
+            return
         if data is not self._data:
             self._bind(data)
         n = self.n
@@ -231,17 +246,10 @@ class Recorder:
         (t_, qpos_, qvel_, ctrl_, pos_, speed_, clear_, ct_, leg_, mode_, thrust_, ref_,
          yaw_) = self._cols
         pos = self._v_pos
-        if self._rec is not None:
-            mon = self._monitor
+        if rec is not None:  # the data was new, or the arrays full: now the twin's row
             if data is not mon._data:
                 mon._bind(data)
-            pk = mon._kernel
-            if mon._mk.record(pk.N, pk.F, self._rec, n, data.time):
-                clear_[n] = float(np.array(mon._clearance(data)).min())
-            leg_[n] = 0 if ref is None else int(ref.segment)
-            mode_[n] = mode
-            ref_[n] = pos if ref is None else ref.position_ref
-            self.n = n + 1
+            self.sample(data, ref, mode)
             return
         clearance, ct = self._monitor.clearance_and_cross_track(data)
         q0, q1, q2, q3 = self._v_quat.tolist()

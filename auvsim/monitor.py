@@ -835,14 +835,14 @@ class Monitor:
         """:meth:`observe` (its :class:`Sample` not made) then :meth:`check`: what the
         flight loop does at every control update, in one call of the compiled twin."""
         pk = self._kernel
+        t, ncon = data.time, data.ncon
         if pk is None or data is not self._data:
             self.observe(data, dt)
             return self.check(data)
-        t = data.time
         if pk.given_water and self.current is not None:
             self._mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, t))
         code = self._mk.observe_check(pk.N, pk.F, t, dt)
-        if code & 1 or data.ncon:
+        if code & 1 or ncon:
             self._compiled_contacts(data, t, code & 1)
         return None if code < 4 else self._check_message(data, code >> 2)
 

@@ -109,6 +109,7 @@ if AVAILABLE:
 
 if AVAILABLE:
     _i32 = _pointer(types.int32)
+    _i8 = _pointer(types.int8)
 
     @intrinsic
     def _geom_distance(typingctx, m, d, g1, g2, distmax, fromto):  # pragma: no cover
@@ -754,10 +755,11 @@ if AVAILABLE:
         return c, ct, py
 
     @_jit
-    def record(N: np.ndarray, F: np.ndarray, R: np.ndarray, n: int,
-               t: float) -> bool:  # pragma: no cover - compiled
-        """One trajectory row (``Recorder.sample``) but leg, mode and pos_ref, written
-        through the column addresses in ``R``; True where Python must set the clearance."""
+    def record(N: np.ndarray, F: np.ndarray, R: np.ndarray, n: int, t: float, leg: int,
+               mode: int) -> bool:  # pragma: no cover - compiled
+        """One trajectory row (``Recorder.sample``) through the column addresses in ``R``,
+        but pos_ref where ``leg >= 0`` (a guidance reference: Python writes it; ``leg < 0``:
+        none, leg 0 and pos_ref = pos); True where Python must set the clearance."""
         c, ct, py = row_values(N, F)
         nq, nv, nu = R[1], R[2], R[3]
         qpos = carray(_f64(R[4]), (nq,))
@@ -788,6 +790,12 @@ if AVAILABLE:
         q0, q1, q2, q3 = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
         carray(_f64(R[19]), (n + 1,))[n] = math.atan2(2.0 * (q0 * q3 + q1 * q2),
                                                       1.0 - 2.0 * (_pow(q2, 2.0) + _pow(q3, 2.0)))
+        carray(_i32(R[20]), (n + 1,))[n] = leg if leg >= 0 else 0
+        carray(_i8(R[21]), (n + 1,))[n] = mode
+        if leg < 0:
+            col = carray(_f64(R[22]), ((n + 1) * 3,))
+            for i in range(3):
+                col[3 * n + i] = qpos[qa + i]
         return py
 
 else:  # pragma: no cover

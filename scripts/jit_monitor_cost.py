@@ -45,7 +45,7 @@ def child_stages(seconds: float) -> None:
     sc = load_scenario("group-a")
     plan = plan_mission(sc, "de-pso", 0)
     out = {}
-    for k in range(2):
+    for _ in range(2):
         f = fl.assemble(sc, plan, time_limit=seconds, compiled_hydrodynamics=True)
         log = fl.fly(f)
         out = {"updates": log.updates, "status": log.status, "wall_s": log.wall_s,
@@ -63,7 +63,7 @@ def child_compile() -> None:
     sigs = {"observe": "(int64[::1], float64[::1], float64, float64)",
             "check": "(int64[::1], float64[::1], float64)",
             "row_values": "(int64[::1], float64[::1])",
-            "record": "(int64[::1], float64[::1], int64[::1], int64, float64)"}
+            "record": "(int64[::1], float64[::1], int64[::1], int64, float64, int64, int64)"}
     each = {}
     for name, sig in sigs.items():
         a = time.perf_counter()
