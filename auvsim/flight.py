@@ -226,12 +226,12 @@ class Recorder:
 
     def sample(self, data: mujoco.MjData, ref: GuidanceOutput | None, mode: int) -> None:
         """One row: the state in ``data``, the last guidance reference and mode."""
-        rec, mon = self._rec, self._monitor
+        rec, mon, t = self._rec, self._monitor, data.time
         if rec is not None and data is self._data and data is mon._data and self.n < rec[0]:
             n = self.n
             pk = mon._kernel
             # the twin writes the row but pos_ref (leg -1: no reference, pos_ref = pos)
-            if mon._mk.record(pk.N, pk.F, rec, n, data.time,
+            if mon._mk.record(pk.N, pk.F, rec, n, t,
                               -1 if ref is None else ref.segment, mode):
                 self._buf["clearance"][n] = float(np.array(mon._clearance(data)).min())
             if ref is not None:
