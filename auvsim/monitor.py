@@ -824,7 +824,7 @@ class Monitor:
         t = float(data.time)
         if pk.given_water and self.current is not None:
             mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, data.time))
-        negative = mk.observe(pk.N, pk.F, t, dt)
+        negative = mk.observe(pk.N, pk.F, t, dt, 0)
         c_min, ct = pk.out_f.tolist()
         k, seg = pk.out_i.tolist()
         touching = self._compiled_contacts(data, t, negative)
@@ -841,7 +841,7 @@ class Monitor:
             return self.check(data)
         if pk.given_water and self.current is not None:
             self._mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, t))
-        code = self._mk.observe_check(pk.N, pk.F, t, dt)
+        code = self._mk.observe(pk.N, pk.F, t, dt, 1)
         if code & 1 or ncon:
             self._compiled_contacts(data, t, code & 1)
         return None if code < 4 else self._check_message(data, code >> 2)

@@ -355,7 +355,15 @@ if AVAILABLE:
                 N[N[_O_ACTIVE] + na] = j
                 na += 1
         N[_NACTIVE] = na
-        order = np.argsort(vals, kind="mergesort")  # sorted(): stable, nearest bound first
+        # sorted(): stable, nearest bound first (insertion sort: a few tens of obstacles)
+        order = np.arange(nb)
+        for i in range(1, nb):
+            o, v = order[i], vals[order[i]]
+            m = i - 1
+            while m >= 0 and vals[order[m]] > v:
+                order[m + 1] = order[m]
+                m -= 1
+            order[m + 1] = o
         ns = 0
         for i in range(nb):
             j = keys[order[i]]
@@ -532,10 +540,11 @@ if AVAILABLE:
     # ------------------------------------------------------------------ observe
 
     @_jit
-    def observe(N: np.ndarray, F: np.ndarray, t: float,
-                dt: float) -> int:  # pragma: no cover - compiled
+    def observe(N: np.ndarray, F: np.ndarray, t: float, dt: float,
+                checking: int) -> int:  # pragma: no cover - compiled
         """``Monitor.observe`` but the contacts: 1 where the clearance is negative (the
-        backstop's measured obstacles are flagged in ``N[_O_SEEN:]``), else 0."""
+        backstop's measured obstacles are flagged in ``N[_O_SEEN:]``), else 0; with
+        ``checking``, then :func:`check` of the same state, ``+ 4 * its code``."""
         pv = carray(_f64(N[_XPOS]), (3,))
         x, y, z = pv[0], pv[1], pv[2]
         N[_N] += 1
@@ -704,7 +713,8 @@ if AVAILABLE:
         F[_LAST_C], F[_LAST_CT] = c_min, ct
         F[_OUT_C], F[_OUT_CT] = c_min, ct
         N[_OUT_K], N[_OUT_SEG] = k, seg
-        return 1 if c_min < 0.0 else 0
+        negative = 1 if c_min < 0.0 else 0
+        return negative + 4 * check(N, F, t) if checking else negative
 
     @_jit
     def check(N: np.ndarray, F: np.ndarray, t: float) -> int:  # pragma: no cover
@@ -723,14 +733,6 @@ if AVAILABLE:
             return CHECK_TIME
         F[_TOK] = t
         return CHECK_OK
-
-    @_jit
-    def observe_check(N: np.ndarray, F: np.ndarray, t: float,
-                      dt: float) -> int:  # pragma: no cover - compiled
-        """:func:`observe` then :func:`check` of the same state: ``4 * check code +
-        observe's``."""
-        negative = observe(N, F, t, dt)
-        return 4 * check(N, F, t) + negative
 
     @_jit
     def row_values(N: np.ndarray, F: np.ndarray) -> tuple[float, float, bool]:  # pragma: no cover
@@ -799,7 +801,7 @@ if AVAILABLE:
         return py
 
 else:  # pragma: no cover
-    observe = check = observe_check = row_values = record = dist3 = None
+    observe = check = row_values = record = dist3 = None
 
 
 def _addr(a: np.ndarray) -> int:

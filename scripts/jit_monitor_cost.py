@@ -60,7 +60,7 @@ def child_compile() -> None:
     from auvsim import monitor_kernel as mk
 
     t1 = time.perf_counter()
-    sigs = {"observe": "(int64[::1], float64[::1], float64, float64)",
+    sigs = {"observe": "(int64[::1], float64[::1], float64, float64, int64)",
             "check": "(int64[::1], float64[::1], float64)",
             "row_values": "(int64[::1], float64[::1])",
             "record": "(int64[::1], float64[::1], int64[::1], int64, float64, int64, int64)"}
@@ -86,7 +86,7 @@ def _load() -> list[float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", type=Path, required=True)
+    ap.add_argument("--base", type=Path, help="the reference tree (required)")
     ap.add_argument("--seconds", type=float, default=200.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", type=Path, default=ROOT / "docs/results/fast-flight/jit-monitor.json")
@@ -98,6 +98,8 @@ def main() -> None:
     if a.child == "compile":
         child_compile()
         return
+    if a.base is None:
+        ap.error("--base is required")
     load0 = _load()
     runs: dict[str, list[dict]] = {"reference": [], "this": []}
     for _ in range(a.repeat):
