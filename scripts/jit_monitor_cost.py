@@ -80,6 +80,19 @@ def _run(tree: Path, args: list[str], env: dict[str, str] | None = None) -> dict
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def _paired(runs: dict[str, list[dict]], stage: str) -> list[float]:
+    """Each pair's this/reference ratio of ``stage`` over that of guidance + control."""
+    def us(r: dict, k: str) -> float:
+        u = r["us_per_update"]
+        return u["monitor"] + u["record"] if k == "monitor+record" else u[k]
+    out = []
+    for ref, this in zip(runs["reference"], runs["this"], strict=True):
+        load = (us(this, "guidance") + us(this, "control")) / (us(ref, "guidance")
+                                                               + us(ref, "control"))
+        out.append(us(this, stage) / us(ref, stage) / load)
+    return out
+
+
 def _load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
@@ -129,13 +142,20 @@ def main() -> None:
                                       for k in STAGE_KEYS},
         "monitor_plus_record_us": {s: round(m["monitor"] + m["record"], 2)
                                    for s, m in med.items()},
+        "paired_ratio_over_load": {
+            "what": "per pair (reference run i, this run i): this/reference of the stage over "
+                    "this/reference of guidance + control (code the two trees share, so its "
+                    "ratio is the load's); the median over the pairs",
+            **{k: round(statistics.median(_paired(runs, k)), 3)
+               for k in ("monitor", "record", "monitor+record")}},
         "runs": runs,
         "compile_cold_cache": cold, "compile_warm_cache": warm,
     }
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(doc, indent=1) + "\n")
     print(json.dumps({k: doc[k] for k in ("median_us_per_update", "ratio_this_over_reference",
-                                          "monitor_plus_record_us")}, indent=1))
+                                          "monitor_plus_record_us", "paired_ratio_over_load")},
+                     indent=1))
     print("compile cold", round(cold["total_s"], 2), "s; warm", round(warm["total_s"], 2), "s")
 
 
