@@ -140,6 +140,12 @@ class _TwinMonitor(_Twin):
     def check(self, data: object) -> object:
         return self.checks._both("check", data)
 
+    def observe_check(self, data: object, dt: float) -> object:
+        """The flight loop's call (``Monitor.observe_check``), both sides paired as the
+        two calls it stands for."""
+        self.observe(data, dt)
+        return self.check(data)
+
     def observe_contacts(self, data: object, t: float) -> bool:
         self.ref.observe_contacts(data, t)  # type: ignore[attr-defined]
         return self.this.observe_contacts(data, t)  # type: ignore[attr-defined]
