@@ -61,21 +61,22 @@ NO_OBSTACLE = -(1 << 40)  # N[_MINK] before any observation ("" in the Python mo
 (_MODEL, _DATA, _XPOS, _XQUAT, _QPOS, _NQ, _QVEL, _NV, _QACC, _WARN, _NWARN, _WSTRIDE,
  _FORCE, _SPEED, _CTRL, _NU, _SXMAT, _SXPOS, _GXPOS, _GXMAT, _FROMTO, _NOBS, _NHULL,
  _O_HULL, _O_OBSG, _NBALL, _O_BALLS, _NPLANE, _O_PLANES, _NALWAYS, _O_ALWAYS, _PRUNABLE,
- _ANCHOR, _NORDER, _O_ORDER, _NSKIP, _O_SKIP, _O_SKIPF, _O_SEEN, _NSEG, _LONE, _NC_HAS,
- _NC_K, _NINSP, _WATER, _LAST, _LAST_HASC, _O_LASTQ, _O_WARN0, _N, _MINK, _HAS_TL,
- _HAS_PREV, _OUT_K, _OUT_SEG, _O_FSKIP, _ELEC_ON, _O_ACTIVE, _NACTIVE, _SPARE,
- _IHEAD) = range(61)
+ _ANCHOR, _NORDER, _O_ORDER, _O_SEEN, _NSEG, _LONE, _NC_HAS, _NC_K, _NINSP, _WATER, _LAST,
+ _LAST_HASC, _O_LASTQ, _O_WARN0, _N, _MINK, _HAS_TL, _HAS_PREV, _OUT_K, _OUT_SEG, _O_FSKIP,
+ _ELEC_ON, _IHEAD) = range(55)
 
-# --- float header (F) ------------------------------------------------------------------
+# --- float header (F): _PREV, _ANCH and _NC_P0 hold three values each ------------------
 (_TL, _RHULL, _TOL2, _VOLT, _HOTELW, _LO1, _HI1, _TOBS, _PATH, _PREV, _MINC, _MINC_T,
- _CTSQ, _CTMAX, _ENERGY, _IMPULSE, _ELEC, _HOTEL, _SATANY, _TOK, _ANCH, _FLOOR, _NC_P0,
- _NC_SEC, _LAST_C, _LAST_CT, _OUT_C, _OUT_CT, _OUT_POS, _FON, _RON, _FCMD, _RCMD,
+ _CTSQ, _CTMAX, _ENERGY, _IMPULSE, _ELEC, _HOTEL, _SATANY, _TOK, _ANCH, _NC_P0,
+ _NC_SEC, _LAST_C, _LAST_CT, _OUT_C, _OUT_CT, _FON, _RON, _FCMD, _RCMD,
  _O_BY, _O_LB, _O_RAD, _O_SPOS, _O_SEENC, _O_CLO, _O_CHI, _O_GEAR, _O_SAT, _O_IPOS,
  _O_IMIN, _O_IWITHIN, _O_IREACH, _O_SEGD, _O_W0, _O_TF, _NTF, _O_TR, _NTR, _O_TC, _NTC,
  _O_WATER, _O_VEL, _O_FB, _FHEAD) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 25, 26, 29,
-    30, 31, 32, 33, 34, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52,
-    53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65)
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 25,
+    28, 29, 30, 31, 32, 33, 34, 35, 36,
+    37, 38, 39, 40, 41, 42, 43, 44, 45, 46,
+    47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57,
+    58, 59, 60, 61)
 
 WATER_STILL, WATER_UNIFORM, WATER_GIVEN = 0, 1, 2
 CHECK_OK, CHECK_DIVERGED, CHECK_WARNING, CHECK_TIME = 0, 1, 2, 3
@@ -330,10 +331,6 @@ if AVAILABLE:
                 + (z - pz) * ngeom_m[9 * g + 8]
             v = v - r - BOUND_SLACK
             F[lb + j] = DISTANCE_CAP if DISTANCE_CAP < v else v
-        by, skipf = int(F[_O_BY]), N[_O_SKIPF]
-        nobs = N[_NOBS]
-        for j in range(nobs):
-            N[skipf + j] = 0
         nb = N[_NBALL] + N[_NPLANE]
         keys = np.empty(nb, dtype=np.int64)  # the bounded obstacles, balls then planes
         vals = np.empty(nb)
@@ -342,19 +339,7 @@ if AVAILABLE:
         for b in range(N[_NPLANE]):
             keys[N[_NBALL] + b] = N[N[_O_PLANES] + b]
         for i in range(nb):
-            j = keys[i]
-            m = by_j = F[by + j]
-            if 0.0 > by_j:  # max(by[j], 0.0)
-                m = 0.0
-            if F[lb + j] - PRUNE_RADIUS > m:
-                N[skipf + j] = 1
-            vals[i] = F[lb + j]
-        na = 0
-        for j in range(nobs):
-            if N[skipf + j] == 0:
-                N[N[_O_ACTIVE] + na] = j
-                na += 1
-        N[_NACTIVE] = na
+            vals[i] = F[lb + keys[i]]
         # sorted(): stable, nearest bound first (insertion sort: a few tens of obstacles)
         order = np.arange(nb)
         for i in range(1, nb):
@@ -364,16 +349,9 @@ if AVAILABLE:
                 order[m + 1] = order[m]
                 m -= 1
             order[m + 1] = o
-        ns = 0
         for i in range(nb):
-            j = keys[order[i]]
-            N[N[_O_ORDER] + i] = j
-            if N[skipf + j]:
-                N[N[_O_SKIP] + ns] = j
-                ns += 1
+            N[N[_O_ORDER] + i] = keys[order[i]]
         N[_NORDER] = nb
-        N[_NSKIP] = ns
-        F[_FLOOR] = F[lb + N[N[_O_SKIP]]] if ns else math.inf
         F[_ANCH], F[_ANCH + 1], F[_ANCH + 2] = x, y, z
         N[_ANCHOR] = 1
         return True
@@ -858,10 +836,7 @@ def pack(mon: Any) -> Packed | None:
     ints[_O_PLANES] = iblock(mon._planes)
     ints[_O_ALWAYS] = iblock(mon._always)
     ints[_O_ORDER] = iblock([0] * nobs)
-    ints[_O_SKIP] = iblock([0] * nobs)
-    ints[_O_SKIPF] = iblock([0] * nobs)
     ints[_O_SEEN] = iblock([0] * nobs)
-    ints[_O_ACTIVE] = iblock([0] * nobs)
     ints[_O_FSKIP] = iblock([0] * nobs)
     ints[_O_LASTQ] = iblock([0] * nq)
     ints[_O_WARN0] = iblock([0] * nwarn)
@@ -924,8 +899,7 @@ def pack(mon: Any) -> Packed | None:
 def reset(pk: Packed) -> None:
     """Forget every observation (``Monitor._reset_accumulators``)."""
     N, F = pk.N, pk.F
-    for k in (_N, _ANCHOR, _LAST, _LAST_HASC, _HAS_PREV, _NACTIVE, _NSKIP,
-              _NORDER):
+    for k in (_N, _ANCHOR, _LAST, _LAST_HASC, _HAS_PREV, _NORDER):
         N[k] = 0
     N[_MINK] = NO_OBSTACLE
     for k in (_TOBS, _PATH, _MINC_T, _CTSQ, _CTMAX, _ENERGY, _IMPULSE, _ELEC, _HOTEL,
