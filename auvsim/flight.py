@@ -439,7 +439,7 @@ def assemble(
         path, list(plan.inspection_waypoints), world.inspection_look_at,
         GuidanceSettings.from_vehicle(scenario.vehicle),
         current=spec if current_feedforward else None,
-        initial_yaw=state0.yaw, capability=capability, nets=nets,
+        initial_yaw=state0.yaw, capability=capability, nets=nets, compiled=compiled,
     )
     monitor = Monitor(
         model,

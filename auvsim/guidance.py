@@ -43,8 +43,11 @@ mission time, and it counts once it has failed every check for ``CAPABILITY_TIME
 from __future__ import annotations
 
 import enum
+import functools
 import math
+import warnings
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -181,6 +184,20 @@ class GuidanceOutput:
 
 
 _new_output = object.__new__
+_MODES = tuple(GuidanceMode)  # indexed by the mode code
+
+
+@functools.lru_cache(maxsize=1)
+def _kernel() -> Any:
+    """:mod:`auvsim.guidance_kernel` where numba compiles it here, else None (the Python
+    path, the same bits, with one warning saying why)."""
+    try:
+        from auvsim import guidance_kernel
+    except Exception as exc:  # a numba that cannot compile here: run the reference path
+        warnings.warn(f"compiled guidance unavailable ({exc}); using the Python path",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return guidance_kernel
 
 
 @dataclass(frozen=True)
@@ -211,7 +228,9 @@ class Guidance:
     ``capability`` (:class:`~auvsim.speed_profile.Capability`) bounds the headway
     schedule by the thrust the vehicle has; ``nets`` (``(center, radius)`` spheres) are
     the nets near which it is held to the cruise speed over ground and slows for tight
-    turns.
+    turns. ``compiled``: each :meth:`update` runs as one compiled call
+    (:mod:`auvsim.guidance_kernel`, the same bits) where the kernel covers the path; the
+    flight passes its one compiled decision (:func:`auvsim.flight.assemble`).
     """
 
     def __init__(
@@ -225,6 +244,7 @@ class Guidance:
         initial_yaw: float | None = None,
         capability: Capability | None = None,
         nets: tuple[tuple[np.ndarray, float], ...] | list[tuple[np.ndarray, float]] = (),
+        compiled: bool = False,
     ) -> None:
         if isinstance(waypoints, Path):
             path = waypoints
@@ -281,7 +301,10 @@ class Guidance:
             initial_yaw = 0.0 if not path.has_live_segment else _bearing(
                 float(path.unit[path.live[0], 0]), float(path.unit[path.live[0], 1]), 0.0)
         self._initial_yaw = float(initial_yaw)
+        self._A: np.ndarray | None = None
         self.reset()
+        if compiled:
+            self._compile()
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -323,6 +346,93 @@ class Guidance:
         self._ref: tuple[int, Point] = (0, (0.0, 0.0, 0.0))
         self._speed_s = math.nan
         self._speed = 0.0
+        if self._A is not None:
+            _kernel().reset(self._A, self._initial_yaw)
+            self._stalled_c = 0.0
+
+    def _compile(self) -> None:
+        """Switch :meth:`update` to the compiled twin where it covers this guidance."""
+        kernel = _kernel()
+        A = None if kernel is None else kernel.pack(self)
+        if A is None:
+            return
+        self._A = A
+        self._S = kernel.state_offset(A)
+        self._out = A[self._S + kernel.NSTATE : self._S + kernel.NSTATE + kernel.OUT]
+        self._step = kernel.step
+        self._stalled_c = 0.0
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`update` runs the compiled twin (:mod:`auvsim.guidance_kernel`)."""
+        return self._A is not None
+
+    def _leave_compiled(self) -> None:
+        """Hand the compiled state to the Python attributes; :meth:`update` runs the
+        Python path from now on (the same bits either way)."""
+        A, S, k = self._A, self._S, _kernel()
+        assert A is not None
+        self._s_ref = float(A[S + k.S_SREF])
+        self._s_vehicle = float(A[S + k.S_SVEH])
+        self._t_prev = float(A[S + k.S_TPREV]) if A[S + k.S_TSET] else None
+        self._yaw_ref = float(A[S + k.S_YAW])
+        self._hold_elapsed = float(A[S + k.S_HOLD])
+        self._progress_s = float(A[S + k.S_PROGS])
+        self._progress_t = float(A[S + k.S_PROGT]) if A[S + k.S_PSET] else None
+        self._check_t = float(A[S + k.S_CHECKT])
+        self._ref_s = self._speed_s = math.nan
+        self._A = None
+
+    def _update_compiled(self, t: float, position: np.ndarray, velocity: np.ndarray | None,
+                         yaw: float) -> GuidanceOutput:
+        """:meth:`update` as one call of :func:`auvsim.guidance_kernel.step`; Python
+        finishes the errors, the counters and the capability check it reports."""
+        A = self._A
+        if (type(position) is np.ndarray and position.shape == (3,)
+                and position.dtype == np.float64):
+            px, py, pz = position.tolist()
+        else:
+            px, py, pz = (float(c) for c in np.asarray(position, dtype=float).reshape(3))
+        if velocity is None:
+            vnorm = -1.0
+        else:
+            vnorm = _norm(velocity) if self.mode is GuidanceMode.HOLD else 0.0
+        t = float(t)
+        code = self._step(A, t, px, py, pz, vnorm, float(yaw))
+        (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
+         reached, inspected, self._stalled_c) = self._out.tolist()
+        if code:
+            if code < 0:
+                if code == -1:
+                    raise ValueError("vehicle position is not finite")
+                t_prev = float(A[self._S + _kernel().S_TPREV])  # type: ignore[index]
+                raise ValueError(f"time went backwards ({t} < {t_prev})")
+            if code & 4:  # CODE_MODE
+                self.mode = _MODES[int(m)]
+            if code & 1:  # CODE_REACHED
+                self.reached_count += 1
+            if code & 2:  # CODE_INSPECTED
+                self.inspected_count += 1
+                self._stop += 1
+            if code & 8:  # CODE_CHECK
+                self._check_capability(t, s_ref)
+                if self.exceeded is not None:
+                    A[self._S + _kernel().S_EXC] = 1.0  # type: ignore[index]
+        out = _new_output(GuidanceOutput)
+        out.__dict__.update(
+            position_ref=np.array((rx, ry, rz)),
+            velocity_ref=np.array((vx, vy, vz)),
+            yaw_ref=yaw_ref,
+            yaw_rate_ref=yaw_rate_ref,
+            mode=_MODES[int(m)],
+            segment=int(seg),
+            cross_track_error=xte,
+            path_s=s_ref,
+            hold_elapsed=hold_elapsed,
+            reached=None if reached < 0.0 else int(reached),
+            inspected=None if inspected < 0.0 else int(inspected),
+        )
+        return out
 
     @property
     def stop(self) -> _Stop:
@@ -366,6 +476,10 @@ class Guidance:
         world m/s, is given) and facing the cage within ``yaw_tolerance`` (when ``yaw``,
         rad, is given).
         """
+        if self._A is not None:
+            if yaw is not None:
+                return self._update_compiled(t, position, velocity, yaw)
+            self._leave_compiled()  # the twin takes a heading; the Python path goes on
         # Plain float arithmetic throughout; every min/max of the original formulation
         # is written as the comparison Python's min/max make (first argument kept on a
         # tie), so the results are the same to the bit.
@@ -497,15 +611,16 @@ class Guidance:
         )
         return out
 
-    def _check_capability(self, t: float) -> None:
-        """The carrot's segment against the water velocity at the carrot now (module
-        docstring: a time-varying current)."""
+    def _check_capability(self, t: float, s_ref: float | None = None) -> None:
+        """The carrot's segment (at ``s_ref``; default the carrot's arc length) against
+        the water velocity at the carrot now (module docstring: a time-varying current)."""
         self._check_t = t
         path, current = self.path, self.current
         if current is None or not path.has_live_segment:
             return
-        k = path.segment_at(self._s_ref)
-        point = np.array(path.point_at(self._s_ref))
+        s = self._s_ref if s_ref is None else s_ref
+        k = path.segment_at(s)
+        point = np.array(path.point_at(s))
         bad = self.profile.check(k, path.unit[k], current.velocity_at(point, t))
         if bad is None:
             self._failing_since = None
@@ -522,6 +637,8 @@ class Guidance:
     @property
     def stalled_for(self) -> float:
         """Seconds since the mission last progressed (see the module docstring)."""
+        if self._A is not None:
+            return self._stalled_c  # the compiled update's, at its last update
         if self._t_prev is None or self._progress_t is None or self.done:
             return 0.0
         return self._t_prev - self._progress_t

@@ -1,0 +1,180 @@
+"""The compiled guidance update (auvsim.guidance_kernel) against the Python reference.
+
+Every test drives a compiled and a Python :class:`~auvsim.guidance.Guidance` with the
+same inputs and asserts the outputs and the state the flight reads (mode, counters,
+stall time, capability verdict) equal to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auvcommon.current import CurrentField
+from auvsim import guidance_kernel as gk
+from auvsim.disturbances import TurbulentCurrent
+from auvsim.guidance import Guidance, GuidanceMode, GuidanceSettings, _bearing
+from auvsim.speed_profile import Capability
+
+DT = 0.04  # the flight's 25 Hz control update
+W = np.array([[0.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 0.0, -5.0], [8.0, 6.0, -6.0],
+              [8.0, 6.0, -6.0], [2.0, 9.0, -6.0], [2.0, 9.0, -9.0], [0.0, 0.0, -5.0]])
+CAGES = np.array([[8.0, -4.0, -5.0], [0.0, 12.0, -6.0]])
+STOPS = [1, 5]
+
+
+def _bits(o) -> tuple:
+    return (o.position_ref.tobytes(), o.velocity_ref.tobytes(), o.yaw_ref, o.yaw_rate_ref,
+            o.mode, o.segment, o.cross_track_error, o.path_s, o.hold_elapsed, o.reached,
+            o.inspected, o.position_ref.dtype, o.velocity_ref.dtype, type(o.segment))
+
+
+def _state(g: Guidance) -> tuple:
+    return (g.mode, g.stop.s, g.reached_count, g.inspected_count, g.stalled_for, g.stalled,
+            g.done, g.exceeded)
+
+
+def _pair(**kw) -> tuple[Guidance, Guidance]:
+    a = Guidance(W, STOPS, **kw)
+    b = Guidance(W, STOPS, compiled=True, **kw)
+    assert not a.compiled and b.compiled
+    return a, b
+
+
+def _follow(a: Guidance, b: Guidance, seed: int, steps: int, noise: float = 0.05,
+            pinned: bool = False) -> dict[str, int]:
+    """A noisy follower that lags now and then; both guidances see the same inputs.
+    Returns how often the rarer branches were taken (the caller asserts they were)."""
+    rng = np.random.default_rng(seed)
+    p, v, psi = W[0].copy(), np.zeros(3), a._initial_yaw
+    seen = {"hold": 0, "hold_paused": 0, "reached": 0, "inspected": 0, "waiting": 0}
+    for k in range(steps):
+        t = k * DT
+        oa, ob = a.update(t, p, v, psi), b.update(t, p, v, psi)
+        assert _bits(oa) == _bits(ob), k
+        assert _state(a) == _state(b), k
+        seen["hold"] += oa.mode == GuidanceMode.HOLD
+        seen["reached"] += oa.reached is not None
+        seen["inspected"] += oa.inspected is not None
+        if a.done or a.stalled or a.exceeded is not None:
+            break
+        if pinned:
+            continue
+        if rng.random() < 0.2:  # the vehicle stays put: the carrot waits
+            seen["waiting"] += 1
+            continue
+        if oa.mode == GuidanceMode.HOLD and rng.random() < 0.3:  # drifts, turns, moves
+            seen["hold_paused"] += 1
+            p = oa.position_ref + rng.normal(0.0, 0.6, 3)
+            v = rng.normal(0.0, 0.3, 3)
+            psi = oa.yaw_ref + rng.normal(0.0, 0.5)
+            continue
+        p = oa.position_ref + rng.normal(0.0, noise, 3)
+        v = oa.velocity_ref + rng.normal(0.0, 0.02, 3)
+        psi = oa.yaw_ref + rng.normal(0.0, 0.05)
+    return seen
+
+
+def test_cpythons_norm_modulo_and_bearing_bit_for_bit():
+    """``math.dist`` / ``math.hypot`` (CPython's vector_norm), the float ``%`` and the
+    guidance's bearing, at random magnitudes from subnormal to huge, zeros and signs."""
+    rng = np.random.default_rng(7)
+    scales = 10.0 ** rng.integers(-320, 300, 4000).astype(float)
+    vec = rng.normal(size=(4000, 3)) * scales[:, None]
+    vec[::7, 1] = 0.0
+    vec[::11] = 0.0
+    vec[::13, 2] = -0.0
+    for x, y, z in vec.tolist():
+        assert gk._norm3(x, y, z) == math.dist((x, y, z), (0.0, 0.0, 0.0))
+        assert gk._hypot(x, y) == math.hypot(x, y)
+    for _ in range(3000):
+        p, q = rng.normal(size=3) * 30.0, rng.normal(size=3) * 30.0
+        d = [a - b for a, b in zip(p.tolist(), q.tolist(), strict=True)]
+        assert gk._norm3(*d) == math.dist(p.tolist(), q.tolist())
+        dx, dy = (rng.normal(size=2) * 10.0 ** rng.integers(-8, 2)).tolist()
+        fb = float(rng.normal())
+        assert gk._bearing(dx, dy, fb) == _bearing(dx, dy, fb)
+    two_pi = 2.0 * math.pi
+    angles = np.concatenate([rng.normal(0.0, 10.0, 3000), [0.0, -0.0, math.pi, -math.pi,
+                                                          two_pi, -two_pi, 3 * math.pi]])
+    for a in angles.tolist():
+        r = gk._pymod(a + math.pi, two_pi) - math.pi
+        e = (a + math.pi) % two_pi - math.pi
+        assert r == e and math.copysign(1.0, r) == math.copysign(1.0, e)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_compiled_update_is_the_python_update_bit_for_bit(seed):
+    """A lagging, noisy follower through two holds (drifting, turning away and moving
+    during them), corners, repeated and vertical segments, in a steady current."""
+    a, b = _pair(look_at=CAGES, settings=GuidanceSettings(hold_time=1.5),
+                 current=CurrentField.uniform((0.05, -0.03, 0.0)))
+    seen = _follow(a, b, seed, 8000)
+    assert a.done and b.done and a.inspected_count == 2
+    assert seen["hold_paused"] > 0 and seen["waiting"] > 0 and seen["reached"] == 2
+
+
+def test_no_look_at_no_velocity_and_a_vehicle_that_stalls():
+    """Holds keep the arrival heading without ``look_at``; an unknown velocity counts as
+    still; a vehicle pinned at the start stalls at the same update both ways."""
+    a, b = _pair(settings=GuidanceSettings(hold_time=1.0))
+    rng = np.random.default_rng(3)
+    p = W[0].copy()
+    for k in range(6000):
+        oa, ob = a.update(k * DT, p, None, 0.3), b.update(k * DT, p, None, 0.3)
+        assert _bits(oa) == _bits(ob) and _state(a) == _state(b)
+        if a.done:
+            break
+        p = oa.position_ref + rng.normal(0.0, 0.03, 3)
+    assert a.done and a.inspected_count == 2
+    a, b = _pair(settings=GuidanceSettings(stall_time=3.0))
+    _follow(a, b, 0, 400, pinned=True)
+    assert a.stalled and b.stalled and a.stalled_for == b.stalled_for >= 3.0
+
+
+def test_a_time_varying_current_checks_capability_the_same_way():
+    """The capability check of a time-varying current (Python, at the updates the twin
+    reports) gives the same verdict at the same update."""
+    cap = Capability(np.eye(3), (-20.0, 20.0), (10.0, 10.0, 10.0), (20.0, 20.0, 20.0))
+    rows = np.zeros((400, 3))
+    rows[100:, 0] = -1.5  # a gust against the first leg from t = 10 s on, then for good
+    cur = TurbulentCurrent.around(CurrentField.uniform((0.0, 0.0, 0.0)), rows, step=0.1)
+    a, b = _pair(look_at=CAGES, current=cur, capability=cap)
+    _follow(a, b, 5, 3000)
+    assert a.exceeded is not None and a.exceeded == b.exceeded
+
+
+def test_errors_leave_the_state_as_it_was():
+    a, b = _pair()
+    p = W[0].copy()
+    for g in (a, b):
+        g.update(1.0, p, np.zeros(3), 0.0)
+        with pytest.raises(ValueError, match=r"time went backwards \(0.5 < 1.0\)"):
+            g.update(0.5, p, np.zeros(3), 0.0)
+        with pytest.raises(ValueError, match="vehicle position is not finite"):
+            g.update(2.0, np.array([0.0, np.nan, -5.0]), np.zeros(3), 0.0)
+    assert _bits(a.update(1.04, p, np.zeros(3), 0.0)) == _bits(b.update(1.04, p, np.zeros(3),
+                                                                         0.0))
+
+
+def test_unsupported_cases_run_the_python_path():
+    """No live segment: Python from the start. No heading: the twin hands its state to
+    the Python path mid-mission, which goes on exactly as if it had never compiled.
+    ``reset`` restarts the compiled mission."""
+    assert not Guidance(np.array([[1.0, 2.0, -3.0], [1.0, 2.0, -3.0]]), [1],
+                        compiled=True).compiled
+    a, b = _pair(look_at=CAGES, settings=GuidanceSettings(hold_time=1.0))
+    _follow(a, b, 2, 500)
+    t0 = 500 * DT
+    p = W[1] + 0.01
+    oa, ob = a.update(t0, p, np.zeros(3)), b.update(t0, p, np.zeros(3))
+    assert not b.compiled and _bits(oa) == _bits(ob) and _state(a) == _state(b)
+    c = Guidance(W, STOPS, look_at=CAGES, compiled=True)
+    d = Guidance(W, STOPS, look_at=CAGES)
+    _follow(d, c, 4, 300)
+    c.reset()
+    d.reset()
+    assert c.compiled and c.stalled_for == 0.0
+    _follow(d, c, 4, 300)
