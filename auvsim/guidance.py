@@ -402,22 +402,23 @@ class Guidance:
         (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
          reached, inspected, self._stalled_c) = self._out.tolist()
         if code:
+            kernel = _kernel()
             if code < 0:
-                if code == -1:
+                if code == kernel.CODE_NONFINITE:
                     raise ValueError("vehicle position is not finite")
-                t_prev = float(A[self._S + _kernel().S_TPREV])  # type: ignore[index]
+                t_prev = float(A[self._S + kernel.S_TPREV])  # type: ignore[index]
                 raise ValueError(f"time went backwards ({t} < {t_prev})")
-            if code & 4:  # CODE_MODE
+            if code & kernel.CODE_MODE:
                 self.mode = _MODES[int(m)]
-            if code & 1:  # CODE_REACHED
+            if code & kernel.CODE_REACHED:
                 self.reached_count += 1
-            if code & 2:  # CODE_INSPECTED
+            if code & kernel.CODE_INSPECTED:
                 self.inspected_count += 1
                 self._stop += 1
-            if code & 8:  # CODE_CHECK
+            if code & kernel.CODE_CHECK:
                 self._check_capability(t, s_ref)
                 if self.exceeded is not None:
-                    A[self._S + _kernel().S_EXC] = 1.0  # type: ignore[index]
+                    A[self._S + kernel.S_EXC] = 1.0  # type: ignore[index]
         out = _new_output(GuidanceOutput)
         out.__dict__.update(
             position_ref=np.array((rx, ry, rz)),

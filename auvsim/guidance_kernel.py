@@ -28,7 +28,6 @@ import math
 from typing import Any
 
 import numpy as np
-
 from numba import njit
 
 __all__ = ["CODE_BACKWARDS", "CODE_CHECK", "CODE_INSPECTED", "CODE_MODE", "CODE_NONFINITE",
@@ -415,11 +414,11 @@ def step(A: np.ndarray, t: float, px: float, py: float, pz: float, vnorm: float,
         A[S + S_PROGS] = s_ref
         A[S + S_PROGT] = t
         A[S + S_PSET] = 1.0
-    O = S + NSTATE
-    A[O], A[O + 1], A[O + 2] = rx, ry, rz
-    A[O + 3], A[O + 4], A[O + 5] = vx, vy, vz
-    A[O + 6], A[O + 7], A[O + 8], A[O + 9] = yaw_ref, yaw_rate_ref, mode, seg
-    A[O + 10], A[O + 11], A[O + 12] = xte, s_ref, hold_elapsed
-    A[O + 13], A[O + 14] = reached, inspected
-    A[O + 15] = 0.0 if mode == 2.0 else t - A[S + S_PROGT]
+    o = S + NSTATE
+    A[o], A[o + 1], A[o + 2] = rx, ry, rz
+    A[o + 3], A[o + 4], A[o + 5] = vx, vy, vz
+    A[o + 6], A[o + 7], A[o + 8], A[o + 9] = yaw_ref, yaw_rate_ref, mode, seg
+    A[o + 10], A[o + 11], A[o + 12] = xte, s_ref, hold_elapsed
+    A[o + 13], A[o + 14] = reached, inspected
+    A[o + 15] = 0.0 if mode == 2.0 else t - A[S + S_PROGT]
     return code

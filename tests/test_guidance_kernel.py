@@ -105,6 +105,32 @@ def test_cpythons_norm_modulo_and_bearing_bit_for_bit():
         assert r == e and math.copysign(1.0, r) == math.copysign(1.0, e)
 
 
+def test_the_path_and_profile_lookups_are_the_python_ones_bit_for_bit():
+    """``locate``, ``segment_at``, the profile speed and ``project`` over random arc
+    lengths (inside, at the vertices, past both ends) and random windows, including
+    windows that overlap no live segment."""
+    rng = np.random.default_rng(11)
+    g = Guidance(W, STOPS, look_at=CAGES, compiled=True)
+    A, path = g._A, g.path
+    L = path.length
+    s_all = np.concatenate([rng.uniform(-2.0, L + 2.0, 3000), path.s_vertex,
+                            [-0.0, 0.0, L, np.nextafter(L, 0.0)]])
+    for s in s_all.tolist():
+        k, (x, y, z) = path.locate(s)
+        assert gk._locate(A, s) == (k, x, y, z)
+        assert gk._segment_at(A, s) == path.segment_at(s)
+        assert gk._speed(A, s) == g.profile.speed(s)
+    windows = 0
+    for _ in range(3000):
+        p = (rng.normal(size=3) * 6.0 + [4.0, 4.0, -6.0]).tolist()
+        lo, hi = np.sort(rng.uniform(-2.0, L + 2.0, 2)).tolist()
+        if rng.random() < 0.2:
+            lo, hi = hi, lo  # an empty window: the segment at lo
+            windows += 1
+        assert gk._project(A, *p, lo, hi) == path.project(tuple(p), lo, hi)
+    assert windows > 0
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_compiled_update_is_the_python_update_bit_for_bit(seed):
     """A lagging, noisy follower through two holds (drifting, turning away and moving
