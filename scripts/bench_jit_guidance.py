@@ -6,6 +6,9 @@ hydrodynamics in both, as /work/coord/golden/stage_us.py flies it):
 
 - ``fly_us``: ``FlightLog.stage_s["guidance"] / updates`` of a whole flight (the stage
   in the loop: ``VehicleState.from_qpos_qvel``, its heading, ``Guidance.update``);
+  ``fly_update_us`` / ``fly_update_cpu_us``: ``Guidance.update`` alone inside that
+  flight, wall and thread CPU time (``time.thread_time``), timed by a wrapper that both
+  variants carry;
 - ``update_us`` / ``update_cpu_us``: ``Guidance.update`` alone, replayed on the inputs
   the flight gave it (time, position, velocity, heading), fresh guidance each repeat,
   best of ``--repeat``, in wall and in process CPU time (``time.process_time`` leaves out
@@ -131,14 +134,31 @@ def main() -> None:
     rounds: dict[str, list[dict[str, float]]] = {"python": [], "compiled": []}
     digests: dict[str, str] = {}
     status: dict[str, Any] = {}
+    wall, cpu = time.perf_counter, time.thread_time
     for _ in range(args.rounds):
         for name, compiled in (("python", False), ("compiled", True)):
-            log = flight.fly(assemble(compiled, args.seconds))
+            fl = assemble(compiled, args.seconds)
+            spent = [0.0, 0.0]
+            inner = fl.guidance.update
+
+            def timed(t: float, position: Any, velocity: Any = None, yaw: Any = None,
+                      inner: Any = inner, spent: list[float] = spent) -> Any:
+                w0, c0 = wall(), cpu()
+                out = inner(t, position, velocity, yaw)
+                spent[0] += wall() - w0
+                spent[1] += cpu() - c0
+                return out
+
+            fl.guidance.update = timed  # type: ignore[method-assign]
+            log = flight.fly(fl)
             w, c, digests[name] = replay(compiled)
             status[name] = (log.status, log.steps, log.updates)
-            rounds[name].append({"fly_us": log.stage_s["guidance"] / log.updates * 1e6,
+            n = log.updates
+            rounds[name].append({"fly_us": log.stage_s["guidance"] / n * 1e6,
+                                 "fly_update_us": spent[0] / n * 1e6,
+                                 "fly_update_cpu_us": spent[1] / n * 1e6,
                                  "update_us": w, "update_cpu_us": c})
-    keys = ("fly_us", "update_us", "update_cpu_us")
+    keys = ("fly_us", "fly_update_us", "fly_update_cpu_us", "update_us", "update_cpu_us")
     median = {name: {k: statistics.median(r[k] for r in rs) for k in keys}
               for name, rs in rounds.items()}
     with tempfile.TemporaryDirectory() as cache:

@@ -204,3 +204,32 @@ def test_unsupported_cases_run_the_python_path():
     d.reset()
     assert c.compiled and c.stalled_for == 0.0
     _follow(d, c, 4, 300)
+
+
+def test_a_short_flight_is_the_same_with_the_python_guidance(monkeypatch):
+    """A flight's compiled decision reaches its guidance; with the compiled hydrodynamics
+    on, the compiled and the Python guidance fly the same trajectory bit for bit
+    (transit, the arrival, the hold)."""
+    from auvsim.flight import assemble, fly
+    from auvsim.planfile import parse_plan
+    from planner.scenario import load_scenario
+
+    monkeypatch.setenv("MUJOCO_GL", "disable")
+    sc = load_scenario("group-a")
+    plan = parse_plan({"waypoints": [[31.0, 12.0, -20.0], [31.0, 15.0, -20.0],
+                                     [31.0, 15.0, -21.0]], "inspection_waypoints": [1]},
+                      scenario=sc)
+    runs = []
+    for python in (False, True):
+        fl = assemble(sc, plan, current=[0.1, 0.0, 0.0], time_limit=12.0,
+                      compiled_hydrodynamics=True)
+        assert fl.guidance.compiled
+        if python:
+            fl.guidance._leave_compiled()
+        log = fly(fl)
+        runs.append((log.status, log.steps, fl.recorder.arrays(), fl.guidance.reached_count))
+    (sa, na, ra, ca), (sb, nb, rb, cb) = runs
+    assert (sa, na, ca) == (sb, nb, cb) and ca == 1  # it reached the inspection point
+    for key in ra:
+        np.testing.assert_array_equal(ra[key], rb[key])
+    assert 1 in ra["mode"]
