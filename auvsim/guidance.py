@@ -185,6 +185,7 @@ class GuidanceOutput:
 
 _new_output = object.__new__
 _MODES = tuple(GuidanceMode)  # indexed by the mode code
+_HOLD = GuidanceMode.HOLD
 
 
 @functools.lru_cache(maxsize=1)
@@ -383,57 +384,30 @@ class Guidance:
         self._ref_s = self._speed_s = math.nan
         self._A = None
 
-    def _update_compiled(self, t: float, position: np.ndarray, velocity: np.ndarray | None,
-                         yaw: float) -> GuidanceOutput:
-        """:meth:`update` as one call of :func:`auvsim.guidance_kernel.step`; Python
-        finishes the errors, the counters and the capability check it reports."""
-        A = self._A
-        if (type(position) is np.ndarray and position.shape == (3,)
-                and position.dtype == np.float64):
-            px, py, pz = position.tolist()
-        else:
-            px, py, pz = (float(c) for c in np.asarray(position, dtype=float).reshape(3))
-        if velocity is None:
-            vnorm = -1.0
-        else:
-            vnorm = _norm(velocity) if self.mode is GuidanceMode.HOLD else 0.0
-        t = float(t)
-        code = self._step(A, t, px, py, pz, vnorm, float(yaw))
-        (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
-         reached, inspected, self._stalled_c) = self._out.tolist()
-        if code:
-            kernel = _kernel()
-            if code < 0:
-                if code == kernel.CODE_NONFINITE:
-                    raise ValueError("vehicle position is not finite")
-                t_prev = float(A[self._S + kernel.S_TPREV])  # type: ignore[index]
+    def _finish_compiled(self, code: int, t: float, position: np.ndarray, mode: int,
+                         s_ref: float) -> None:
+        """What the compiled update leaves to Python: its errors, the counters, the mode
+        object and the capability check (the ``CODE_*`` flags of ``code``)."""
+        kernel, A = _kernel(), self._A
+        assert A is not None
+        if code < 0:
+            if code == kernel.CODE_SHAPE:  # raises as the Python path does
+                np.asarray(position, dtype=float).reshape(3)
+            if code == kernel.CODE_BACKWARDS:
+                t_prev = float(A[self._S + kernel.S_TPREV])
                 raise ValueError(f"time went backwards ({t} < {t_prev})")
-            if code & kernel.CODE_MODE:
-                self.mode = _MODES[int(m)]
-            if code & kernel.CODE_REACHED:
-                self.reached_count += 1
-            if code & kernel.CODE_INSPECTED:
-                self.inspected_count += 1
-                self._stop += 1
-            if code & kernel.CODE_CHECK:
-                self._check_capability(t, s_ref)
-                if self.exceeded is not None:
-                    A[self._S + kernel.S_EXC] = 1.0  # type: ignore[index]
-        out = _new_output(GuidanceOutput)
-        out.__dict__.update(
-            position_ref=np.array((rx, ry, rz)),
-            velocity_ref=np.array((vx, vy, vz)),
-            yaw_ref=yaw_ref,
-            yaw_rate_ref=yaw_rate_ref,
-            mode=_MODES[int(m)],
-            segment=int(seg),
-            cross_track_error=xte,
-            path_s=s_ref,
-            hold_elapsed=hold_elapsed,
-            reached=None if reached < 0.0 else int(reached),
-            inspected=None if inspected < 0.0 else int(inspected),
-        )
-        return out
+            raise ValueError("vehicle position is not finite")
+        if code & kernel.CODE_MODE:
+            self.mode = _MODES[mode]
+        if code & kernel.CODE_REACHED:
+            self.reached_count += 1
+        if code & kernel.CODE_INSPECTED:
+            self.inspected_count += 1
+            self._stop += 1
+        if code & kernel.CODE_CHECK:
+            self._check_capability(t, s_ref)
+            if self.exceeded is not None:
+                A[self._S + kernel.S_EXC] = 1.0
 
     @property
     def stop(self) -> _Stop:
@@ -477,9 +451,36 @@ class Guidance:
         world m/s, is given) and facing the cage within ``yaw_tolerance`` (when ``yaw``,
         rad, is given).
         """
-        if self._A is not None:
-            if yaw is not None:
-                return self._update_compiled(t, position, velocity, yaw)
+        A = self._A
+        if A is not None and yaw is not None:  # the compiled twin, one call
+            vnorm = 0.0 if self.mode is not _HOLD else (
+                -1.0 if velocity is None else _norm(velocity))
+            t = float(t)
+            try:
+                code = self._step(A, t, position, vnorm, float(yaw))
+            except TypeError:  # not a contiguous float64 array: as the Python path reads it
+                position = np.ascontiguousarray(np.asarray(position, dtype=float).reshape(3))
+                code = self._step(A, t, position, vnorm, float(yaw))
+            (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
+             reached, inspected, self._stalled_c) = self._out.tolist()
+            if code:
+                self._finish_compiled(code, t, position, int(m), s_ref)
+            out = _new_output(GuidanceOutput)
+            out.__dict__.update(
+                position_ref=np.array((rx, ry, rz)),
+                velocity_ref=np.array((vx, vy, vz)),
+                yaw_ref=yaw_ref,
+                yaw_rate_ref=yaw_rate_ref,
+                mode=_MODES[int(m)],
+                segment=int(seg),
+                cross_track_error=xte,
+                path_s=s_ref,
+                hold_elapsed=hold_elapsed,
+                reached=None if reached < 0.0 else int(reached),
+                inspected=None if inspected < 0.0 else int(inspected),
+            )
+            return out
+        if A is not None:
             self._leave_compiled()  # the twin takes a heading; the Python path goes on
         # Plain float arithmetic throughout; every min/max of the original formulation
         # is written as the comparison Python's min/max make (first argument kept on a

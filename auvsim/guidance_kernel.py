@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["CODE_BACKWARDS", "CODE_CHECK", "CODE_INSPECTED", "CODE_MODE", "CODE_NONFINITE",
-           "CODE_REACHED", "NSTATE", "OUT", "pack", "reset", "state_offset", "step"]
+           "CODE_REACHED", "CODE_SHAPE", "NSTATE", "OUT", "pack", "reset", "state_offset", "step"]
 
 # fixed header of the array (float64): counts, offsets, settings
 (_NLIVE, _NSEG, _LENGTH, _LOOK, _CREEP, _TOL, _TURN, _YAWRATE, _YAWTOL, _HOLDT, _STALLD,
@@ -48,7 +48,7 @@ OUT = 16
 _STOPW = 7  # per stop: s, x, y, z, inspection (-1: G), look-at x, y
 
 CODE_REACHED, CODE_INSPECTED, CODE_MODE, CODE_CHECK = 1, 2, 4, 8
-CODE_NONFINITE, CODE_BACKWARDS = -1, -2
+CODE_NONFINITE, CODE_BACKWARDS, CODE_SHAPE = -1, -2, -3
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -305,14 +305,19 @@ def _project(A: np.ndarray, px: float, py: float, pz: float, s_lo: float,
     return best_s, best_d, best_k
 
 
-@njit(cache=True, error_model="numpy")
-def step(A: np.ndarray, t: float, px: float, py: float, pz: float, vnorm: float,
+@njit("int64(float64[::1], float64, float64[::1], float64, float64)", cache=True,
+      error_model="numpy")
+def step(A: np.ndarray, t: float, position: np.ndarray, vnorm: float,
          yaw: float) -> int:  # pragma: no cover - compiled
     """One :meth:`~auvsim.guidance.Guidance.update` at time ``t`` for the vehicle at
-    ``(px, py, pz)`` with heading ``yaw`` and speed over ground ``vnorm`` (read in a
-    hold only; below 0 for an unknown velocity). Writes the state and the outputs into
-    ``A``; returns 0 or the sum of the ``CODE_*`` flags of what Python finishes, or a
-    negative error code (nothing changed)."""
+    ``position`` (float64, contiguous; any other array is refused with TypeError by the
+    signature) with heading ``yaw`` and speed over ground ``vnorm`` (read in a hold
+    only; below 0 for an unknown velocity). Writes the state and the outputs into ``A``;
+    returns 0 or the sum of the ``CODE_*`` flags of what Python finishes, or a negative
+    code (nothing changed): ``CODE_SHAPE`` for a position of another length."""
+    if position.shape[0] != 3:
+        return CODE_SHAPE
+    px, py, pz = position[0], position[1], position[2]
     if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
         return CODE_NONFINITE
     S = int(A[_O_STATE])

@@ -172,7 +172,10 @@ def test_a_time_varying_current_checks_capability_the_same_way():
     assert a.exceeded is not None and a.exceeded == b.exceeded
 
 
-def test_errors_leave_the_state_as_it_was():
+def test_errors_leave_the_state_as_it_was_and_any_position_array_is_read_alike():
+    """Time going back, a non-finite or a 4-vector position raise the same errors and
+    change nothing; a list, a strided view, float32 and a (1, 3) array give the same
+    outputs as the float64 vector."""
     a, b = _pair()
     p = W[0].copy()
     for g in (a, b):
@@ -181,8 +184,16 @@ def test_errors_leave_the_state_as_it_was():
             g.update(0.5, p, np.zeros(3), 0.0)
         with pytest.raises(ValueError, match="vehicle position is not finite"):
             g.update(2.0, np.array([0.0, np.nan, -5.0]), np.zeros(3), 0.0)
-    assert _bits(a.update(1.04, p, np.zeros(3), 0.0)) == _bits(b.update(1.04, p, np.zeros(3),
-                                                                         0.0))
+        with pytest.raises(ValueError, match="cannot reshape"):
+            g.update(2.0, np.zeros(4), np.zeros(3), 0.0)
+    q = np.array([0.3, 0.1, -5.2])
+    strided = np.zeros(6)
+    strided[::2] = q
+    for k, pos in enumerate([q.tolist(), strided[::2], q.astype(np.float32), q[None, :]]):
+        t = 1.04 + 0.04 * k
+        assert _bits(a.update(t, pos, np.zeros(3), 0.0)) == _bits(b.update(t, pos,
+                                                                           np.zeros(3), 0.0))
+        assert b.compiled
 
 
 def test_unsupported_cases_run_the_python_path():
