@@ -18,7 +18,10 @@ The variants alternate round by round after one warm-up flight each (the first c
 the compiled update loads it from numba's cache). The replay checks that both variants
 give the same outputs bit for bit (``outputs_identical``). ``compile_cold_s`` is the
 time to compile the kernel into an empty numba cache and run its first update, in a
-child process; ``load_warm_s`` the same with the cache filled.
+fresh child process (importing numpy, numba and the guidance included);
+``load_warm_s`` the same with the cache filled; ``load_warm_after_hydro_kernel_s`` with
+the cache filled in a process that has loaded the compiled hydrodynamics first (as a
+compiled flight has).
 
     python scripts/bench_jit_guidance.py [--seconds 200] [--rounds 3] [--repeat 3] \
         [--out docs/results/fast-flight/jit-guidance.json]
@@ -43,7 +46,10 @@ HERE = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 _FIRST_CALL = """
+import sys
 import time
+if sys.argv[1] == "after-hydro":
+    from auvsim import hydro_kernel  # numba's JIT started, as in a compiled flight
 t0 = time.perf_counter()
 import numpy as np
 from auvsim.guidance import Guidance
@@ -54,9 +60,9 @@ print(time.perf_counter() - t0)
 """
 
 
-def _first_call_s(cache_dir: str) -> float:
+def _first_call_s(cache_dir: str, mode: str = "alone") -> float:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, PYTHONPATH=str(HERE))
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL, mode], env=env, check=True,
                          capture_output=True, text=True)
     return float(out.stdout.strip().splitlines()[-1])
 
@@ -164,6 +170,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = _first_call_s(cache)
         warm = _first_call_s(cache)
+        after_hydro = _first_call_s(cache, "after-hydro")
     result = {
         "command": "python scripts/bench_jit_guidance.py " + " ".join(sys.argv[1:]),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
@@ -179,13 +186,16 @@ def main() -> None:
         "digests": digests,
         "compile_cold_s": cold,
         "load_warm_s": warm,
+        "load_warm_after_hydro_kernel_s": after_hydro,
     }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("median", "ratio_compiled_over_python",
                                              "outputs_identical", "compile_cold_s",
-                                             "load_warm_s")}, indent=2))
+                                             "load_warm_s",
+                                             "load_warm_after_hydro_kernel_s")},
+                     indent=2))
 
 
 if __name__ == "__main__":
