@@ -363,6 +363,15 @@ class Guidance:
         self._step = kernel.step
         self._stalled_c = 0.0
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickled (or deep-copied): the output slots are a view into the state array
+        again (pickle copies a view on its own)."""
+        self.__dict__.update(state)
+        A = self._A
+        if A is not None:
+            kernel = _kernel()
+            self._out = A[self._S + kernel.NSTATE : self._S + kernel.NSTATE + kernel.OUT]
+
     @property
     def compiled(self) -> bool:
         """Whether :meth:`update` runs the compiled twin (:mod:`auvsim.guidance_kernel`)."""

@@ -7,7 +7,9 @@ stall time, capability verdict) equal to the last bit.
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -198,8 +200,9 @@ def test_errors_leave_the_state_as_it_was_and_any_position_array_is_read_alike()
 
 def test_unsupported_cases_run_the_python_path():
     """No live segment: Python from the start. No heading: the twin hands its state to
-    the Python path mid-mission, which goes on exactly as if it had never compiled.
-    ``reset`` restarts the compiled mission."""
+    the Python path mid-mission, which goes on exactly as if it had never compiled. A
+    pickled or deep-copied compiled guidance goes on alike. ``reset`` restarts the
+    compiled mission."""
     assert not Guidance(np.array([[1.0, 2.0, -3.0], [1.0, 2.0, -3.0]]), [1],
                         compiled=True).compiled
     a, b = _pair(look_at=CAGES, settings=GuidanceSettings(hold_time=1.0))
@@ -208,6 +211,13 @@ def test_unsupported_cases_run_the_python_path():
     p = W[1] + 0.01
     oa, ob = a.update(t0, p, np.zeros(3)), b.update(t0, p, np.zeros(3))
     assert not b.compiled and _bits(oa) == _bits(ob) and _state(a) == _state(b)
+    e, f = _pair(look_at=CAGES)  # pickled mid-mission, the compiled one goes on alike
+    _follow(e, f, 6, 200)
+    e, f = pickle.loads(pickle.dumps(e)), copy.deepcopy(pickle.loads(pickle.dumps(f)))
+    assert f.compiled
+    for k in range(200, 260):
+        p = W[0] + 0.01 * k
+        assert _bits(e.update(k * DT, p, None, 0.1)) == _bits(f.update(k * DT, p, None, 0.1))
     c = Guidance(W, STOPS, look_at=CAGES, compiled=True)
     d = Guidance(W, STOPS, look_at=CAGES)
     _follow(d, c, 4, 300)
