@@ -31,8 +31,12 @@ safety margin), the seabed and the workspace walls (pulled in by the same cleara
 
 from __future__ import annotations
 
+import functools
 import math
+import time
+import warnings
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,7 +45,7 @@ from planner.geometry import point_segment_distance, segment_sphere_clearance
 from planner.scenario import Scenario
 from planner.vehicle import DEFAULT_CLEARANCE
 
-__all__ = ["PLANNING_EPS", "LegFrame", "Obstacles"]
+__all__ = ["COMPILED", "PLANNING_EPS", "LegFrame", "Obstacles", "kernels", "load_kernels"]
 
 Array = NDArray[np.float64]
 
@@ -57,6 +61,39 @@ _COST_EPS = 1e-3
 _BAND_SWEEPS = 400
 _BAND_TOL = 1e-7
 _BAND_OMEGA = 1.8
+# Absorption: a node this close to a circle's center is pushed along e1; a ray component
+# below this does not reach a wall. Closest point: floor of a segment's squared length.
+CENTER_EPS = 1e-12
+DIR_EPS = 1e-12
+KK_FLOOR = 1e-300
+#: Whether a new :class:`LegFrame` runs its absorption, cost and refinement compiled
+#: (:mod:`planner.legkernel`, the same bits as the numpy reference here) by default.
+COMPILED: bool = True
+
+
+@functools.lru_cache(maxsize=1)
+def kernels() -> ModuleType | None:
+    """:mod:`planner.legkernel`, imported on first use (numba's import and its cached
+    kernels: about a second, once per process, docs/notes/plan-fast.md); None where
+    numba cannot compile here (the numpy reference then runs, with one warning)."""
+    try:
+        from planner import legkernel
+    except Exception as exc:  # pragma: no cover - a numba that cannot compile here
+        warnings.warn(f"compiled leg planner unavailable ({exc}); using the numpy path",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return legkernel if legkernel.AVAILABLE else None
+
+
+def load_kernels() -> float:
+    """Load :func:`kernels` now if :data:`COMPILED` asks for them; the seconds it took
+    (0 once loaded): :func:`planner.mission.plan_mission` keeps this one-off cost of the
+    process out of a plan's ``total_s`` and reports it as ``kernel_load_s``."""
+    if not COMPILED or kernels.cache_info().currsize:
+        return 0.0
+    t0 = time.perf_counter()
+    kernels()
+    return time.perf_counter() - t0
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,7 +159,11 @@ class LegFrame:
     best_free: Array | None  # the shortest collision-free offsets evaluated (reset_archive)
     best_free_length: float
 
-    def __init__(self, A: Array, B: Array, obstacles: Obstacles, n_segments: int) -> None:
+    def __init__(self, A: Array, B: Array, obstacles: Obstacles, n_segments: int, *,
+                 compiled: bool | None = None) -> None:
+        #: the compiled twins of _absorb, cost and tighten (planner.legkernel), or None
+        self._kernel = kernels() if (COMPILED if compiled is None else compiled) else None
+        self.compiled = self._kernel is not None
         self.A, self.B = A, B
         self.m = n_segments
         self.L = float(np.linalg.norm(B - A))
@@ -175,6 +216,15 @@ class LegFrame:
         self.safe = np.minimum(self.room_hi, -self.room_lo).min(axis=1).clip(0.0) ** 2
         self.dim = 2 * (n_segments - 1)
         self.bounds = np.tile([-self.reach, self.reach], (self.dim, 1))
+        # the compiled kernels' operands: C-contiguous float64 (one compiled signature)
+        self._kc = np.ascontiguousarray(self.circ_c[:, self.cut, 0])
+        self._ky = np.ascontiguousarray(self.circ_c[:, self.cut, 1])
+        self._kr = np.ascontiguousarray(self.circ_r[:, self.cut])
+        self._kA = np.ascontiguousarray(A, dtype=float)
+        self._kB = np.ascontiguousarray(B, dtype=float)
+        self._k_pair_seg = np.ascontiguousarray(self.pair_seg, dtype=np.int64)
+        self._k_pair_c = np.ascontiguousarray(self.pair_c, dtype=float)
+        self._k_pair_r = np.ascontiguousarray(self.pair_r, dtype=float)
 
     def _circle_radii(self, extra: float | Array) -> Array:
         return np.sqrt(np.maximum((self.radii + extra) ** 2 - self.h**2, 0.0))
@@ -237,7 +287,7 @@ class LegFrame:
             inside = q < r2
             if inside.any():
                 d = np.hypot(dx, dy, out=q, where=inside)
-                center = d < 1e-12  # dead center: push along e1 (up)
+                center = d < CENTER_EPS  # dead center: push along e1 (up)
                 center &= inside
                 if center.any():
                     dx[center] = 1.0
@@ -261,8 +311,8 @@ class LegFrame:
             plane = far % n
             dd = np.multiply.outer(ux, self.e1)  # (h, 3)
             dd += np.multiply.outer(uy, self.e2)
-            pos = dd > 1e-12
-            wall = dd < -1e-12
+            pos = dd > DIR_EPS
+            wall = dd < -DIR_EPS
             room = np.where(pos, hi.take(plane, axis=0), lo.take(plane, axis=0))
             wall |= pos
             lam = np.divide(room, dd, out=np.full(dd.shape, np.inf), where=wall)
@@ -278,6 +328,11 @@ class LegFrame:
 
     def repair(self, X: Array) -> Array:
         """Boundary absorption (eq. 30) in each node's plane, for a swarm ``(P, dim)``."""
+        if self._kernel is not None:
+            Y = np.array(X, dtype=float, order="C")  # a copy, absorbed in place
+            self._kernel.absorb_nodes(Y.reshape(-1, 2), 0, 1, self._kc, self._ky, self._kr,
+                                   self.room_hi, self.room_lo, self.safe, self.e1, self.e2)
+            return Y
         off = np.asarray(X, dtype=float).reshape(len(X), self.m - 1, 2)
         out = self._absorb(off, self.rep_circles, self.room_hi, self.room_lo,
                            self.safe)
@@ -310,7 +365,7 @@ class LegFrame:
         ca = self.pair_c3 - p3.take(ps, axis=2)  # (3, P, n)
         k = s3.take(ps, axis=2)
         kk = seg_sq.take(ps, axis=1)
-        t = _sum3(ca * k) / np.maximum(kk, 1e-300)
+        t = _sum3(ca * k) / np.maximum(kk, KK_FLOOR)
         np.maximum(t, 0.0, out=t)
         np.minimum(t, 1.0, out=t)
         k *= t
@@ -331,6 +386,13 @@ class LegFrame:
         P = len(X)
         # Coordinate-first polylines (3, P, m+1): one vectorized op covers all three.
         nodes = self.Q + X.reshape(P, self.m - 1, 2) @ self.E  # (P, m-1, 3)
+        if self._kernel is not None:
+            seg = np.empty((P, self.m))
+            pen = np.empty((P, len(self.pair_seg)))
+            self._kernel.swarm_terms(nodes, self._kA, self._kB, self._k_pair_seg,
+                                  self._k_pair_c, self._k_pair_r, seg, pen)
+            v = pen.sum(axis=1) if len(self.pair_seg) else np.zeros(P)
+            return self._archived(X, v, seg.sum(axis=1))
         p3 = np.empty((3, P, self.m + 1))
         p3[:, :, 0] = self.A[:, None]
         p3[:, :, 1:-1] = nodes.transpose(2, 0, 1)
@@ -339,6 +401,11 @@ class LegFrame:
         seg_sq = _sum3(s3 * s3)
         length = np.sqrt(seg_sq).sum(axis=1)
         v = self._violation3(p3, s3, seg_sq) if len(self.pair_seg) else np.zeros(P)
+        return self._archived(X, v, length)
+
+    def _archived(self, X: Array, v: Array, length: Array) -> Array:
+        """The cost ``length + 100 v`` from the swarm's lengths and penetrations ``v``
+        (overwritten), after keeping the shortest collision-free one (``best_free``)."""
         free = np.where(v == 0, length, np.inf)
         i = int(np.argmin(free))
         if free[i] < self.best_free_length:
@@ -388,6 +455,11 @@ class LegFrame:
         o[1:-1] = x.reshape(self.m - 1, 2)
         cr = self._circle_radii(extra)[:, self.cut]
         s2 = self.step * self.step
+        if self._kernel is not None:
+            self._kernel.tighten_sweeps(o, self._kc, self._ky, np.ascontiguousarray(cr),
+                                        self.room_hi, self.room_lo, self.safe, self.e1,
+                                        self.e2, s2, _BAND_OMEGA, _BAND_TOL, int(sweeps))
+            return o[1:-1].reshape(self.dim)
         groups = []
         for first in (1, 2):
             if first < self.m:

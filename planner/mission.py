@@ -32,6 +32,7 @@ from planner.geometry import (
     segment_box_clearance,
     segment_sphere_clearance,
 )
+from planner.legframe import load_kernels
 from planner.legs import LegTask, Obstacles, leg_seed, plan_legs
 from planner.localsearch import improve_tour
 from planner.plan import LegRecord, OrderInfo, Plan
@@ -189,7 +190,14 @@ def plan_mission(
     :func:`planner.legs.plan_leg` (``n_segments``, ``pop_size``, ``iters``,
     ``attempts``, ``refine``, ``simplify``, ``init``, and optimizer parameters such as
     ``c1``, ``F``, ``CR``).
+
+    ``timings``: wall seconds of the order, the legs, the certificate and the whole plan
+    (``total_s``), its CPU seconds, and ``kernel_load_s``: the one-off load of the
+    compiled leg kernels in this process (numba's import and its cache, about a second;
+    0 once loaded), done before the clock starts, like an import, so that ``total_s`` is
+    the planning itself.
     """
+    kernel_load_s = load_kernels()
     t_start = time.perf_counter()
     cpu_start = time.process_time()
     clearance = DEFAULT_CLEARANCE if margin is None else margin
@@ -287,6 +295,7 @@ def plan_mission(
         "certify_s": t_cert,
         "total_s": time.perf_counter() - t_start,
         "cpu_s": time.process_time() - cpu_start,
+        "kernel_load_s": kernel_load_s,
         "workers": int(workers),
     }
     return Plan(
