@@ -9,6 +9,11 @@ array's bytes, and the plain length and order to read. Run it on two trees and c
 the files:
 
     PYTHONPATH=<tree> python scripts/plan_digests.py OUT.json
+
+``--twin`` (a tree with the compiled leg kernels, ``planner.legframe.COMPILED``) plans
+more cases in this one process both ways, compiled and with the numpy reference, and
+records both digests: the three above, LDIW-PSO and LCPSO on group-a and group-b, seeds
+1 and 2, and generated farms of 20 and 40 cages (``planner.farms.generate_farm``, seed 0).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from planner.scenario import load_scenario
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from flight_digests import arrays_digest  # noqa: E402  (the project's one arrays digest)
 
+TWIN_FARMS = (20, 40)
 CASES: dict[str, tuple[str, dict[str, Any]]] = {
     "group-a": ("group-a", {}),
     "group-b": ("group-b", {}),
@@ -37,9 +43,12 @@ CASES: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def plan_record(scenario: str, options: dict[str, Any]) -> dict[str, Any]:
-    """The digests of one plan (seed 0, de-pso)."""
-    plan = plan_mission(load_scenario(scenario), "de-pso", 0, **options)
+def plan_record(scenario: Any, options: dict[str, Any], algorithm: str = "de-pso",
+                seed: int = 0) -> dict[str, Any]:
+    """The digests of one plan (``scenario``: a built-in name or a Scenario)."""
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario)
+    plan = plan_mission(scenario, algorithm, seed, **options)
     doc = plan.to_dict(timings=False)
     text = json.dumps(doc, sort_keys=True)
     return {
@@ -53,9 +62,43 @@ def plan_record(scenario: str, options: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def twins() -> dict[str, Any]:
+    """Each case planned compiled and with the numpy reference, in this process."""
+    from planner import legframe
+    from planner.farms import generate_farm
+
+    cases: list[tuple[str, Any, dict[str, Any], str, int]] = [
+        (name, sc, opt, "de-pso", 0) for name, (sc, opt) in CASES.items()]
+    for sc, alg, seed in [(s, a, k) for s in ("group-a", "group-b")
+                          for a in ("ldiw-pso", "lcpso") for k in (1, 2)]:
+        cases.append((f"{sc}-{alg}-seed{seed}", sc, {}, alg, seed))
+    for n in TWIN_FARMS:
+        cases.append((f"farm-{n}", generate_farm(n, rng=np.random.default_rng(0),
+                                                 name=f"farm-{n}"), {}, "de-pso", 0))
+    out: dict[str, Any] = {}
+    default = legframe.COMPILED
+    try:
+        for name, sc, opt, alg, seed in cases:
+            both = {}
+            for compiled in (True, False):
+                legframe.COMPILED = compiled
+                both["compiled" if compiled else "numpy"] = plan_record(sc, opt, alg, seed)
+            keys = ("plan_json", "waypoints", "length_m", "order", "legs_nfev")
+            same = all(both["compiled"][k] == both["numpy"][k] for k in keys)
+            out[name] = {**both, "identical": same}
+            print(f"twin {name}: {'identical' if same else 'DIFFERENT'} "
+                  f"({both['compiled']['total_s']:.3f} s compiled, "
+                  f"{both['numpy']['total_s']:.3f} s numpy)", flush=True)
+    finally:
+        legframe.COMPILED = default
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
+    ap.add_argument("--twin", action="store_true",
+                    help="also plan more cases compiled and with the numpy reference")
     args = ap.parse_args(argv)
     import planner
 
@@ -68,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         out[name] = plan_record(scenario, options)
         print(f"{name}: {out[name]['plan_json']} {out[name]['waypoints']} "
               f"{out[name]['length_m']!r} m")
+    if args.twin:
+        out["twin"] = twins()
+        out["twin_all_identical"] = all(v["identical"] for v in out["twin"].values())
     atomic_write_json(args.out, out)
     return 0
 

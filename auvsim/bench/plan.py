@@ -6,7 +6,10 @@ group-b, ``REPEATS`` times each (once in ``--quick``, group-a only, the plan the
 suite flies). The figures are the plan's own ``timings`` (``total_s``, as in plan.json,
 and its parts); the JSON keys ``plan_total_s`` (group-a, median over the repeats) and
 ``plan_total_s_group_b`` are the issue's figures. Process start-up and imports are not
-in ``total_s``; every repeat after the first runs in a process that has planned once.
+in ``total_s``, nor is the one-off load of the compiled leg kernels (numba and its
+cache, ``timings.kernel_load_s``; shown as "kernel load s": the first plan of the
+process pays it, JSON ``kernel_load_s``); every repeat after the first runs in a
+process that has planned once.
 Outside ``--quick`` one more group-a plan runs with the paper's whole budget (Table 5's
 400 leg iterations, the swap PSO order of Table 3): ``paper_budget`` and
 ``plan_total_over_paper_budget``, two measurements of this run under the same load.
@@ -34,7 +37,8 @@ def run(ctx: BenchContext) -> SuiteResult:
     repeats = 1 if ctx.quick else REPEATS
     t = Table(f"Plan time on one core (de-pso, seed {ctx.seed}, 1 worker; median of "
               f"{repeats})", ["scenario", "order s", "legs s", "certify s", "total s",
-                              "CPU s", "first total s", "length m", "certified"])
+                              "CPU s", "first total s", "kernel load s", "length m",
+                              "certified"])
     rows: list[dict[str, Any]] = []
     for name in names:
         ctx.log(f"plan: {name} x {repeats}")
@@ -48,13 +52,15 @@ def run(ctx: BenchContext) -> SuiteResult:
             timings.append(plan.timings)
         assert plan is not None
         row: dict[str, Any] = {p: median([tim[p] for tim in timings]) for p in PARTS}
+        load = sum(float(tim.get("kernel_load_s", 0.0)) for tim in timings)
         row.update(scenario=name, first_total_s=timings[0]["total_s"], repeats=repeats,
+                   kernel_load_s=load,
                    length_m=plan.length_m, min_clearance_m=plan.min_clearance_m,
                    certified=True)  # plan_mission returns certified plans only
         rows.append(row)
         t.add(name, fmt(row["order_s"], 3), fmt(row["legs_s"], 3), fmt(row["certify_s"], 3),
               fmt(row["total_s"], 3), fmt(row["cpu_s"], 3), fmt(row["first_total_s"], 3),
-              fmt(row["length_m"], 6), "yes")
+              fmt(load, 3), fmt(row["length_m"], 6), "yes")
     data: dict[str, Any] = {"rows": rows, "seed": ctx.seed, "repeats": repeats,
                             "plan_total_s": rows[0]["total_s"]}
     if len(rows) > 1:
@@ -70,5 +76,6 @@ def run(ctx: BenchContext) -> SuiteResult:
         data["plan_total_over_paper_budget"] = rows[0]["total_s"] / tim["total_s"]
         t.add("group-a, --iters 400 --order-method swap-pso", fmt(tim["order_s"], 3),
               fmt(tim["legs_s"], 3), fmt(tim["certify_s"], 3), fmt(tim["total_s"], 3),
-              fmt(tim["cpu_s"], 3), fmt(tim["total_s"], 3), fmt(ref.length_m, 6), "yes")
+              fmt(tim["cpu_s"], 3), fmt(tim["total_s"], 3),
+              fmt(float(tim.get("kernel_load_s", 0.0)), 3), fmt(ref.length_m, 6), "yes")
     return SuiteResult(NAME, tables=[t], data=data)
