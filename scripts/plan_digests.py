@@ -105,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(planner.__file__).resolve().parent.parent  # the tree measured
     commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                            "--untracked-files=no"], capture_output=True, text=True).stdout
+    commit += "+changes" if dirty.strip() else ""
     out: dict[str, Any] = {"tree": str(root), "commit": commit, "seed": 0,
                            "algorithm": "de-pso"}
     for name, (scenario, options) in CASES.items():
