@@ -195,9 +195,11 @@ def plan_mission(
     (``total_s``), its CPU seconds, and ``kernel_load_s``: the one-off load of the
     compiled leg kernels in this process (numba's import and its cache, about a second;
     0 once loaded), done before the clock starts, like an import, so that ``total_s`` is
-    the planning itself.
+    the planning itself (with ``workers`` > 1 the worker processes load them, inside
+    ``legs_s``).
     """
-    kernel_load_s = load_kernels()
+    one_process = isinstance(workers, (int, np.integer)) and workers == 1
+    kernel_load_s = load_kernels() if one_process else 0.0
     t_start = time.perf_counter()
     cpu_start = time.process_time()
     clearance = DEFAULT_CLEARANCE if margin is None else margin
