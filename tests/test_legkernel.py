@@ -72,7 +72,8 @@ def test_compiled_absorption_cost_and_refinement_equal_the_numpy_reference(
             np.testing.assert_array_equal(fc.cost(Z), fp.cost(Z))
             assert fc.best_free_length == fp.best_free_length
             np.testing.assert_array_equal(fc.best_free, fp.best_free)  # type: ignore[arg-type]
-        for x, extra, sweeps in ((Y[1], 0.0, 400), (Y[2], 0.05, 400), (X[3], 0.3, 7)):
+        # 200 sweeps: most frames stop early (converged), 7: none does
+        for x, extra, sweeps in ((Y[1], 0.0, 200), (Y[2], 0.05, 200), (X[3], 0.3, 7)):
             np.testing.assert_array_equal(fc.tighten(x, extra, sweeps),
                                           fp.tighten(x, extra, sweeps))
 
