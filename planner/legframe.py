@@ -26,6 +26,10 @@ safety margin), the seabed and the workspace walls (pulled in by the same cleara
 * Refinement (:meth:`LegFrame.tighten`): projected Weiszfeld sweeps that pull a path
   taut around the obstacles over the same nodes.
 
+The absorption, the cost's terms and the refinement's sweeps also run compiled
+(:mod:`planner.legkernel`, numba, the same bits; :data:`COMPILED`, :func:`kernels`):
+the numpy code here is their reference.
+
 :mod:`planner.legs` runs the optimizer over this space.
 """
 
