@@ -139,7 +139,8 @@ def assemble_vehicle(
     integrators alone fight it. The thrusters are T200s at ``supply_voltage`` (V): their
     actuators' ``ctrlrange`` becomes the curve's limits (set on ``model``) and the
     controller commands them through the curve (:mod:`auvsim.thrusters`). ``compiled``:
-    the hydrodynamic forces from :mod:`auvsim.hydro_kernel` (the same bits, faster).
+    the hydrodynamic forces from :mod:`auvsim.hydro_kernel` and the controller's samples
+    from :mod:`auvsim.control.kernel` (the same bits, faster).
     """
     curve = t200_curve(supply_voltage)
     set_thrust_limits(model, curve.limits)
@@ -147,7 +148,8 @@ def assemble_vehicle(
     hydro = Hydrodynamics(model, None, params, current, compiled=compiled)
     design = design_gains(params, DesignTarget(sample_rate_hz=float(control_hz)))
     controller = Controller(params, thruster_matrix(model), design=design,
-                            current=current if feedforward else None, thrusters=curve)
+                            current=current if feedforward else None, thrusters=curve,
+                            compiled=compiled)
     return Vehicle(params, hydro, controller, curve)
 
 

@@ -14,7 +14,9 @@ only looked up at run time.
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -33,6 +35,19 @@ if TYPE_CHECKING:
     from auvsim.thrusters import ThrusterCurve
 
 __all__ = ["ControlOutput", "Controller", "VehicleState"]
+
+
+@functools.lru_cache(maxsize=1)
+def _kernel_module() -> Any:
+    """:mod:`auvsim.control.kernel` when numba compiles it here, else None (the Python
+    path, the same bits, with one warning saying why)."""
+    try:
+        from auvsim.control import kernel
+    except Exception as exc:  # a numba that cannot compile here: run the reference path
+        warnings.warn(f"compiled control unavailable ({exc}); using the Python path",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return kernel if kernel.AVAILABLE else None
 
 
 def _net_buoyancy(params: Any) -> float:
@@ -136,7 +151,7 @@ class Controller:
                  design: GainDesign | None = None, current: CurrentField | None = None,
                  anti_windup: str = "back-calculation", schedule: bool = True,
                  estimate_current: bool = False, estimate_time_constant: float = 20.0,
-                 thrusters: ThrusterCurve | None = None) -> None:
+                 thrusters: ThrusterCurve | None = None, compiled: bool = False) -> None:
         if not (math.isfinite(estimate_time_constant) and estimate_time_constant > 0):
             raise ValueError("estimate_time_constant must be a positive number of seconds")
         self.params = params
@@ -166,7 +181,24 @@ class Controller:
             if type(current) is CurrentField and current.is_uniform else None)
         self.pid = PID(self.design.gains(np.zeros(4)), self.period, lower=lim[:, 0],
                        upper=lim[:, 1], anti_windup=anti_windup)
+        #: the compiled sample's parameters (:mod:`auvsim.control.kernel`), None on the
+        #: Python path (not asked for, numba missing, or a configuration it does not cover)
+        self.kernel_params: np.ndarray | None = None
+        self._kernel: Any = None
+        if compiled:
+            kernel = _kernel_module()
+            params = kernel.pack(self) if kernel is not None else None
+            if params is not None:
+                self.kernel_params = params
+                self._kernel = kernel.update
+                self._state = np.zeros(kernel.NSTATE)
+                self._out = np.zeros(kernel.NOUT)
         self.reset()
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`update` runs the compiled sample (:mod:`auvsim.control.kernel`)."""
+        return self._kernel is not None
 
     def reset(self) -> None:
         self.pid.reset()
@@ -174,7 +206,21 @@ class Controller:
         self._yaw_prev: float | None = None
         self._v_prev: tuple[float, float] | None = None
         self._c_hat = [0.0, 0.0]
-        self.last: ControlOutput | None = None
+        self._last: ControlOutput | None = None
+        self._t_out = math.nan  # the compiled path's last sample time (NaN: none yet)
+        if self._kernel is not None:
+            self._state[:] = 0.0
+
+    @property
+    def last(self) -> ControlOutput | None:
+        """The latest sample (None before the first); on the compiled path built from
+        the kernel's output vector when first read after a sample."""
+        out = self._last
+        if out is None and self._t_out == self._t_out:
+            o = self._out.copy()
+            out = self._last = ControlOutput(o[0:8], o[8:14], o[14:20], float(o[20]),
+                                             o[21:25], o[25:29], self._t_out)
+        return out
 
     @property
     def current_estimate(self) -> np.ndarray:
@@ -225,8 +271,13 @@ class Controller:
 
     def update(self, t: float, state: VehicleState, ref: GuidanceOutput) -> ControlOutput:
         """Thrust commands at time ``t`` (s) for the reference ``ref``."""
-        if self.last is not None and self._t_next is not None and t < self._t_next - 1e-9:
-            return self.last
+        if self._kernel is not None:
+            self._sample_compiled(t, state, ref)
+            out = self.last
+            assert out is not None
+            return out
+        if self._last is not None and self._t_next is not None and t < self._t_next - 1e-9:
+            return self._last
         self._t_next = (t if self._t_next is None else self._t_next) + self.period
         if self._t_next <= t:
             self._t_next = t + self.period
@@ -276,8 +327,23 @@ class Controller:
         self.pid.commit_floats(applied)
         if self.estimate_current:
             self._learn_current(c, s, applied, (vx, vy), (bx, by))
-        self.last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
-                                  np.array(sched), float(t))
-        return self.last
+        out = self._last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
+                                         np.array(sched), float(t))
+        return out
+
+    def _sample_compiled(self, t: float, state: VehicleState, ref: GuidanceOutput) -> None:
+        """:meth:`update` through :func:`auvsim.control.kernel.update`: the hold, then one
+        compiled call (the same bits) that leaves the sample in the output vector."""
+        t_next = self._t_next
+        if t_next is not None and t < t_next - 1e-9 and self._t_out == self._t_out:
+            return
+        t_next = (t if t_next is None else t_next) + self.period
+        self._t_next = t_next if t_next > t else t + self.period
+        self._kernel(self.kernel_params, self._state, self._out, float(t), state.position,
+                     state.quaternion, state.velocity, state.angular_velocity,
+                     ref.position_ref, ref.velocity_ref, float(ref.yaw_ref),
+                     float(ref.yaw_rate_ref))
+        self._t_out = float(t)
+        self._last = None
 
 
