@@ -558,9 +558,8 @@ def fly(flight: Flight, *, quiet: bool = True,
                         f"{guidance.length:.1f} m flown)"
                     )
                     break
-                out = controller.update(data.time, state, g)
-                data.ctrl[acts] = out.thrust if fault is None \
-                    else fault.apply(data.time, out.thrust)
+                thrust = controller.thrust_command(data.time, state, g)
+                data.ctrl[acts] = thrust if fault is None else fault.apply(data.time, thrust)
                 if wall_time_limit is not None and clock() - wall0 > wall_time_limit:
                     raise TimeoutError(f"the flight exceeded its wall-clock limit of "
                                        f"{wall_time_limit:g} s at t = {data.time:.1f} s")

@@ -193,6 +193,7 @@ class Controller:
                 self._kernel = kernel.update
                 self._state = np.zeros(kernel.NSTATE)
                 self._out = np.zeros(kernel.NOUT)
+                self._thrust = self._out[kernel.O_THRUST : kernel.O_THRUST + 8]
         self.reset()
 
     @property
@@ -330,6 +331,16 @@ class Controller:
         out = self._last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
                                          np.array(sched), float(t))
         return out
+
+    def thrust_command(self, t: float, state: VehicleState, ref: GuidanceOutput) -> np.ndarray:
+        """``update(t, state, ref).thrust`` (N, 8) for the flight loop, which copies it
+        into the actuators at once: on the compiled path the kernel's own output, valid
+        until the next update, without building the :class:`ControlOutput` (:attr:`last`
+        still gives it)."""
+        if self._kernel is None:
+            return self.update(t, state, ref).thrust
+        self._sample_compiled(t, state, ref)
+        return self._thrust
 
     def _sample_compiled(self, t: float, state: VehicleState, ref: GuidanceOutput) -> None:
         """:meth:`update` through :func:`auvsim.control.kernel.update`: the hold, then one

@@ -53,9 +53,13 @@ _HEAD = 150
 _S_HAS_YAW, _S_YAW, _S_INT, _S_FR, _S_CHAT = 0, 1, 2, 6, 10
 NSTATE = 12
 # output vector: thrust (8), wrench (6), applied wrench (6), scale, axis command (4),
-# schedule (4), PWM (8)
+# schedule (4), PWM (8); then the sample's scratch (no allocation per sample): rotation
+# (9), level-frame force (3), body force (3), error, rate error, reference and measured
+# speed through the water, Kp, Ki, Kd, PID output before the limits (4 each)
 O_THRUST, O_WRENCH, O_APPLIED, O_SCALE, O_AXIS, O_SCHED, O_PWM = 0, 8, 14, 20, 21, 25, 29
-NOUT = 37
+_W_R, _W_LVL, _W_FB, _W_E, _W_RE, _W_REF, _W_MEAS, _W_KP, _W_KI, _W_KD, _W_V = (
+    37, 46, 49, 52, 56, 60, 64, 68, 72, 76, 80)
+NOUT = 84
 
 
 def _interp_table(xp: list[float], fp: list[float]) -> list[float]:
@@ -145,12 +149,12 @@ if AVAILABLE:
     _TWO_PI = 2.0 * math.pi  # auvsim.guidance._TWO_PI
     _PI = math.pi
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def wrap(a: float) -> float:  # pragma: no cover - compiled
         """:func:`auvsim.guidance.wrap_angle`: ``(a + pi) % 2 pi - pi``, Python's modulo."""
         return (a + _PI) % _TWO_PI - _PI
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _bisect_right(P: np.ndarray, at: int, n: int, x: float) -> int:  # pragma: no cover
         """``bisect.bisect_right(P[at:at + n], x)`` (the same comparisons)."""
         lo, hi = 0, n
@@ -162,7 +166,7 @@ if AVAILABLE:
                 lo = mid + 1
         return lo
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _interp1(P: np.ndarray, at: int, x: float) -> float:  # pragma: no cover - compiled
         """:func:`auvsim.thrusters._interp1` (numpy's ``np.interp`` for one float) on the
         table packed at ``at``: n, xp, fp, slopes."""
@@ -186,7 +190,7 @@ if AVAILABLE:
                 r = P[fp + j]
         return r
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _pwm_for(P: np.ndarray, f: float) -> float:  # pragma: no cover - compiled
         """``_Lookup.pwm_for`` of :mod:`auvsim.thrusters`."""
         if f >= P[_F_CMD]:
@@ -196,7 +200,7 @@ if AVAILABLE:
             return 1500.0 + -1.0 * _interp1(P, int(P[_TABLES + 3]), mag)
         return 1500.0
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _thrust(P: np.ndarray, p: float) -> float:  # pragma: no cover - compiled
         """``_Lookup.thrust`` of :mod:`auvsim.thrusters`."""
         d = p - 1500.0
@@ -207,7 +211,7 @@ if AVAILABLE:
             return -1.0 * _interp1(P, int(P[_TABLES + 2]), d)
         return 0.0
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _power(s: float, p: float) -> float:  # pragma: no cover - compiled
         """``s ** p`` as numpy's ``power`` of an array by a scalar: its fast cases
         (``fast_scalar_power``: 1, -1, 0, 0.5, 2), else ``pow``."""
@@ -223,7 +227,7 @@ if AVAILABLE:
             return s * s
         return s**p
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def water(P: np.ndarray, z: float, t: float) -> tuple[float, float, float]:  # pragma: no cover
         """``Controller._water``: the assumed water velocity at height ``z``, time ``t``
         (:meth:`CurrentField.velocity_at`, plus :meth:`TurbulentCurrent.turbulence`)."""
@@ -262,7 +266,7 @@ if AVAILABLE:
                     vz + (P[a + 2] + fr * (P[b + 2] - P[a + 2])))
         return vx, vy, vz
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", inline="always")
     def _tracking_gain1(kp: float, ki: float, kd: float, dt: float) -> float:  # pragma: no cover
         """:func:`auvsim.control.pid._tracking_gain1`."""
         if not ki > 0:
@@ -274,13 +278,12 @@ if AVAILABLE:
             k = dt * (ki / kp if kp > 0 else math.inf)
         return 1.0 if k > 1.0 else k
 
-    @njit(cache=True, error_model="numpy")
-    def rotation(q: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-        """:func:`auvsim.frames.quat_to_mat`: numpy's norm (BLAS dot, sqrt), then the
-        entries in the same operations."""
+    @njit(cache=True, error_model="numpy", inline="always")
+    def rotation(q: np.ndarray, R: np.ndarray) -> None:  # pragma: no cover - compiled
+        """:func:`auvsim.frames.quat_to_mat` into ``R`` (3, 3): numpy's norm (BLAS dot,
+        sqrt), then the entries in the same operations."""
         n = math.sqrt(np.dot(q, q))
         w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-        R = np.empty((3, 3))
         R[0, 0] = 1 - 2 * (y * y + z * z)
         R[0, 1] = 2 * (x * y - w * z)
         R[0, 2] = 2 * (x * z + w * y)
@@ -290,7 +293,6 @@ if AVAILABLE:
         R[2, 0] = 2 * (x * z - w * y)
         R[2, 1] = 2 * (y * z + w * x)
         R[2, 2] = 1 - 2 * (x * x + y * y)
-        return R
 
     @njit(cache=True, error_model="numpy")
     def update(P: np.ndarray, S: np.ndarray, O: np.ndarray, t: float, pos: np.ndarray,
@@ -298,7 +300,8 @@ if AVAILABLE:
                vref: np.ndarray, yaw_ref: float, yr_ref: float) -> None:  # pragma: no cover
         """One sample of :meth:`Controller.update` (its body after the hold check):
         state ``S`` carried over, outputs into ``O`` (layout: the ``O_*`` offsets)."""
-        R = rotation(quat)
+        R = O[_W_R : _W_R + 9].reshape((3, 3))
+        rotation(quat, R)
         yaw = math.atan2(R[1, 0], R[0, 0])
         dt = P[_DT]
         if S[_S_HAS_YAW] == 1.0:  # PID.rotate_xy(wrap_angle(yaw - yaw_prev))
@@ -317,10 +320,8 @@ if AVAILABLE:
         bx, by, wz = water(P, pz, t)
         wx, wy = bx + S[_S_CHAT], by + S[_S_CHAT + 1]
         r = np.dot(R[2], omega)
-        e = np.empty(4)
-        rate_e = np.empty(4)
-        ref_speed = np.empty(4)
-        meas = np.empty(4)
+        e, rate_e = O[_W_E : _W_E + 4], O[_W_RE : _W_RE + 4]
+        ref_speed, meas = O[_W_REF : _W_REF + 4], O[_W_MEAS : _W_MEAS + 4]
         # level(x, y, z) = Rz^T (x, y, z): errors, and velocities through the water
         e[0], e[1], e[2] = c * (rx - px) + s * (ry - py), -s * (rx - px) + c * (ry - py), rz - pz
         rate_e[0], rate_e[1], rate_e[2] = (c * (ux - vx) + s * (uy - vy),
@@ -340,9 +341,7 @@ if AVAILABLE:
                 sched[k] = a if (a <= b or a != a) else b
             else:
                 sched[k] = 0.0
-        kp = np.empty(4)
-        ki = np.empty(4)
-        kd = np.empty(4)
+        kp, ki, kd = O[_W_KP : _W_KP + 4], O[_W_KI : _W_KI + 4], O[_W_KD : _W_KD + 4]
         for k in range(4):  # GainDesign.scheduled
             at = int(P[_AXES + k])
             n = int(P[at])
@@ -359,7 +358,7 @@ if AVAILABLE:
                 kp[k] = P[lo] + w * P[rr]
                 ki[k] = P[lo + 1] + w * P[rr + 1]
                 kd[k] = P[lo + 2] + w * P[rr + 2]
-        v = np.empty(4)
+        v = O[_W_V : _W_V + 4]
         ucmd = O[O_AXIS : O_AXIS + 4]
         for k in range(4):  # feed-forward, then PID.compute_floats
             x = ref_speed[k]
@@ -375,16 +374,15 @@ if AVAILABLE:
             m = vk if (vk != vk or vk > lo) else lo
             ucmd[k] = m if (m != m or m < hi) else hi
         fx, fy, fz = ucmd[0], ucmd[1], ucmd[2]
-        lvl = np.empty(3)
+        lvl, force_b = O[_W_LVL : _W_LVL + 3], O[_W_FB : _W_FB + 3]
         lvl[0], lvl[1], lvl[2] = c * fx - s * fy, s * fx + c * fy, fz
-        force_b = np.dot(R.T, lvl)
+        np.dot(R.T, lvl, force_b)
         wrench = O[O_WRENCH : O_WRENCH + 6]
         wrench[0], wrench[1], wrench[2] = force_b[0], force_b[1], force_b[2]
         wrench[3], wrench[4], wrench[5] = 0.0, 0.0, ucmd[3]
         # ThrustAllocator.solve
-        pinv = np.ascontiguousarray(P[_PINV : _PINV + 48]).reshape((8, 6))
-        Bm = np.ascontiguousarray(P[_BMAT : _BMAT + 48]).reshape((6, 8))
-        th = np.dot(pinv, np.ascontiguousarray(wrench))
+        th = O[O_THRUST : O_THRUST + 8]
+        np.dot(P[_PINV : _PINV + 48].reshape((8, 6)), wrench, th)
         lo, hi = P[_LO], P[_HI]
         sc = 1.0
         for k in range(8):
@@ -396,7 +394,8 @@ if AVAILABLE:
                 q = lo / ui
                 sc = q if q < sc else sc
         if sc < 1.0:
-            th = th * sc
+            for k in range(8):
+                th[k] = th[k] * sc
         pwm = O[O_PWM : O_PWM + 8]
         if P[_CURVE] == 1.0:
             for k in range(8):
@@ -405,8 +404,7 @@ if AVAILABLE:
                 th[k] = _thrust(P, p)
         else:
             pwm[:] = np.nan
-        O[O_THRUST : O_THRUST + 8] = th
-        O[O_APPLIED : O_APPLIED + 6] = np.dot(Bm, th)
+        np.dot(P[_BMAT : _BMAT + 48].reshape((6, 8)), th, O[O_APPLIED : O_APPLIED + 6])
         O[O_SCALE] = sc
         aw = P[_AW]
         for k in range(4):  # PID.commit_floats(scale * u)
