@@ -187,9 +187,9 @@ class Controller:
         self._kernel: Any = None
         if compiled:
             kernel = _kernel_module()
-            params = kernel.pack(self) if kernel is not None else None
-            if params is not None:
-                self.kernel_params = params
+            packed = kernel.pack(self) if kernel is not None else None
+            if packed is not None:
+                self.kernel_params = packed
                 self._kernel = kernel.update
                 self._state = np.zeros(kernel.NSTATE)
                 self._out = np.zeros(kernel.NOUT)

@@ -295,12 +295,12 @@ if AVAILABLE:
         R[2, 2] = 1 - 2 * (x * x + y * y)
 
     @njit(cache=True, error_model="numpy")
-    def update(P: np.ndarray, S: np.ndarray, O: np.ndarray, t: float, pos: np.ndarray,
+    def update(P: np.ndarray, S: np.ndarray, out: np.ndarray, t: float, pos: np.ndarray,
                quat: np.ndarray, vel: np.ndarray, omega: np.ndarray, pref: np.ndarray,
                vref: np.ndarray, yaw_ref: float, yr_ref: float) -> None:  # pragma: no cover
         """One sample of :meth:`Controller.update` (its body after the hold check):
-        state ``S`` carried over, outputs into ``O`` (layout: the ``O_*`` offsets)."""
-        R = O[_W_R : _W_R + 9].reshape((3, 3))
+        state ``S`` carried over, outputs into ``out`` (layout: the ``O_*`` offsets)."""
+        R = out[_W_R : _W_R + 9].reshape((3, 3))
         rotation(quat, R)
         yaw = math.atan2(R[1, 0], R[0, 0])
         dt = P[_DT]
@@ -320,8 +320,8 @@ if AVAILABLE:
         bx, by, wz = water(P, pz, t)
         wx, wy = bx + S[_S_CHAT], by + S[_S_CHAT + 1]
         r = np.dot(R[2], omega)
-        e, rate_e = O[_W_E : _W_E + 4], O[_W_RE : _W_RE + 4]
-        ref_speed, meas = O[_W_REF : _W_REF + 4], O[_W_MEAS : _W_MEAS + 4]
+        e, rate_e = out[_W_E : _W_E + 4], out[_W_RE : _W_RE + 4]
+        ref_speed, meas = out[_W_REF : _W_REF + 4], out[_W_MEAS : _W_MEAS + 4]
         # level(x, y, z) = Rz^T (x, y, z): errors, and velocities through the water
         e[0], e[1], e[2] = c * (rx - px) + s * (ry - py), -s * (rx - px) + c * (ry - py), rz - pz
         rate_e[0], rate_e[1], rate_e[2] = (c * (ux - vx) + s * (uy - vy),
@@ -334,14 +334,14 @@ if AVAILABLE:
         rate_e[3] = yr_ref - r
         ref_speed[3] = yr_ref
         meas[3] = r
-        sched = O[O_SCHED : O_SCHED + 4]
+        sched = out[O_SCHED : O_SCHED + 4]
         for k in range(4):
             if P[_SCHED] == 1.0:
                 a, b = abs(ref_speed[k]), abs(meas[k])
                 sched[k] = a if (a <= b or a != a) else b
             else:
                 sched[k] = 0.0
-        kp, ki, kd = O[_W_KP : _W_KP + 4], O[_W_KI : _W_KI + 4], O[_W_KD : _W_KD + 4]
+        kp, ki, kd = out[_W_KP : _W_KP + 4], out[_W_KI : _W_KI + 4], out[_W_KD : _W_KD + 4]
         for k in range(4):  # GainDesign.scheduled
             at = int(P[_AXES + k])
             n = int(P[at])
@@ -358,8 +358,8 @@ if AVAILABLE:
                 kp[k] = P[lo] + w * P[rr]
                 ki[k] = P[lo + 1] + w * P[rr + 1]
                 kd[k] = P[lo + 2] + w * P[rr + 2]
-        v = O[_W_V : _W_V + 4]
-        ucmd = O[O_AXIS : O_AXIS + 4]
+        v = out[_W_V : _W_V + 4]
+        ucmd = out[O_AXIS : O_AXIS + 4]
         for k in range(4):  # feed-forward, then PID.compute_floats
             x = ref_speed[k]
             ff = P[_DL + k] * x + P[_DQ + k] * abs(x) * x
@@ -374,14 +374,14 @@ if AVAILABLE:
             m = vk if (vk != vk or vk > lo) else lo
             ucmd[k] = m if (m != m or m < hi) else hi
         fx, fy, fz = ucmd[0], ucmd[1], ucmd[2]
-        lvl, force_b = O[_W_LVL : _W_LVL + 3], O[_W_FB : _W_FB + 3]
+        lvl, force_b = out[_W_LVL : _W_LVL + 3], out[_W_FB : _W_FB + 3]
         lvl[0], lvl[1], lvl[2] = c * fx - s * fy, s * fx + c * fy, fz
         np.dot(R.T, lvl, force_b)
-        wrench = O[O_WRENCH : O_WRENCH + 6]
+        wrench = out[O_WRENCH : O_WRENCH + 6]
         wrench[0], wrench[1], wrench[2] = force_b[0], force_b[1], force_b[2]
         wrench[3], wrench[4], wrench[5] = 0.0, 0.0, ucmd[3]
         # ThrustAllocator.solve
-        th = O[O_THRUST : O_THRUST + 8]
+        th = out[O_THRUST : O_THRUST + 8]
         np.dot(P[_PINV : _PINV + 48].reshape((8, 6)), wrench, th)
         lo, hi = P[_LO], P[_HI]
         sc = 1.0
@@ -396,7 +396,7 @@ if AVAILABLE:
         if sc < 1.0:
             for k in range(8):
                 th[k] = th[k] * sc
-        pwm = O[O_PWM : O_PWM + 8]
+        pwm = out[O_PWM : O_PWM + 8]
         if P[_CURVE] == 1.0:
             for k in range(8):
                 p = _pwm_for(P, th[k])
@@ -404,8 +404,8 @@ if AVAILABLE:
                 th[k] = _thrust(P, p)
         else:
             pwm[:] = np.nan
-        np.dot(P[_BMAT : _BMAT + 48].reshape((6, 8)), th, O[O_APPLIED : O_APPLIED + 6])
-        O[O_SCALE] = sc
+        np.dot(P[_BMAT : _BMAT + 48].reshape((6, 8)), th, out[O_APPLIED : O_APPLIED + 6])
+        out[O_SCALE] = sc
         aw = P[_AW]
         for k in range(4):  # PID.commit_floats(scale * u)
             applied = sc * ucmd[k]
