@@ -60,8 +60,8 @@ def vehicle() -> SimpleNamespace:
 
 def _pair(vehicle: SimpleNamespace, **kw: object) -> tuple[Controller, Controller]:
     make = dict(design=vehicle.design, thrusters=vehicle.curve) | kw
-    a = Controller(vehicle.params, vehicle.B, **make)  # type: ignore[arg-type]
-    b = Controller(vehicle.params, vehicle.B, compiled=True, **make)  # type: ignore[arg-type]
+    a = Controller(vehicle.params, vehicle.B, **make)
+    b = Controller(vehicle.params, vehicle.B, compiled=True, **make)
     assert not a.compiled and b.compiled
     return a, b
 
@@ -87,7 +87,7 @@ def _inputs(rng: np.random.Generator, k: int) -> tuple[VehicleState, GuidanceOut
 def _assert_same(a: Controller, b: Controller, oa: object, ob: object) -> None:
     for f in FIELDS:
         assert getattr(oa, f).tobytes() == getattr(ob, f).tobytes(), f
-    assert (oa.scale, oa.t) == (ob.scale, ob.t)  # type: ignore[attr-defined]
+    assert (oa.scale, oa.t) == (ob.scale, ob.t)
     S = b._state
     assert a.pid.integral.tobytes() == S[ck._S_INT : ck._S_INT + 4].tobytes()
     assert a.pid.filtered_rate.tobytes() == S[ck._S_FR : ck._S_FR + 4].tobytes()
@@ -165,10 +165,10 @@ def test_unsupported_configurations_keep_the_python_path(vehicle) -> None:  # no
     for kw in ({"estimate_current": True},
                {"current": Shifted(V, "power-law", seabed_z=-30.0, surface_z=0.0)}):
         ctl = Controller(vehicle.params, vehicle.B, design=vehicle.design, compiled=True,
-                         **kw)  # type: ignore[arg-type]
+                         **kw)
         assert not ctl.compiled and ck.pack(ctl) is None
         st, ref = _inputs(np.random.default_rng(1), 1)
-        assert ctl.thrust_command(0.0, st, ref) is ctl.last.thrust  # type: ignore[union-attr]
+        assert ctl.thrust_command(0.0, st, ref) is ctl.last.thrust
 
 
 def test_a_disturbed_flight_is_the_same_with_either_controller() -> None:

@@ -145,6 +145,13 @@ class Controller:
     :meth:`_learn_current`), for a vehicle that is not told it. :meth:`update` may be called
     every physics step: it recomputes only when a sample is due and holds the last
     output in between (zero-order hold).
+
+    ``compiled`` runs each sample as one call of :func:`auvsim.control.kernel.update`, the
+    same arithmetic compiled (the same bits); the PID's integral and derivative filter then
+    live in the kernel's state vector, and :attr:`last` is built from its output vector
+    when read. A configuration the kernel does not cover (``estimate_current``, a current
+    field of another class; see :func:`auvsim.control.kernel.pack`) keeps this Python path,
+    the reference, as does a missing numba.
     """
 
     def __init__(self, params: ControlParams, thruster_matrix: np.ndarray, *,
