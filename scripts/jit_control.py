@@ -16,8 +16,10 @@ kernel's one-off cost in fresh processes: compiled into an empty numba cache
 main before and this tree after) each round also runs one child process per tree, back to
 back, with ``PYTHONPATH`` set to the tree: it flies the same flight twice (the second
 warm) with compiled hydrodynamics, the flight's own controller, and reports the stages
-of the second. The machine is shared: the load average at the start and the end goes
-into ``--out`` (JSON) with the command.
+of the second. ``--blas-cases`` random cases check the kernel's matrix products: numba's
+``np.dot`` against numpy (``R.T @ v`` 3x3, ``pinv @ w`` 8x6, ``B @ u`` 6x8, ``q.dot(q)``
+and ``R[2] @ w``), and a plain loop for contrast. The machine is shared: the load average
+at the start and the end goes into ``--out`` (JSON) with the command.
 
     python scripts/jit_control.py [--mission 200] [--rounds 3] [--repeat 5]
         [--tree before=/path/to/main --tree after=.] [--out FILE]
@@ -90,6 +92,51 @@ def _trees(trees: list[str], mission: float, rounds: int) -> dict[str, Any]:
     return out
 
 
+def blas_check(cases: int) -> dict[str, Any]:
+    """How many of ``cases`` random products differ from numpy's, numba ``np.dot`` and a
+    plain loop (the products of :func:`auvsim.control.kernel.update`)."""
+    import numpy as np
+    from numba import njit
+
+    @njit(cache=False)
+    def products(R: Any, v: Any, P: Any, w: Any, B: Any, u: Any, q: Any, out: Any) -> None:
+        out[0:3] = np.dot(R.T, v)
+        out[3:11] = np.dot(P, w)
+        out[11:17] = np.dot(B, u)
+        out[17] = np.dot(q, q)
+        out[18] = np.dot(R[2], v)
+
+    @njit(cache=False)
+    def loops(R: Any, v: Any, P: Any, w: Any, B: Any, u: Any, q: Any, out: Any) -> None:
+        for i in range(3):
+            out[i] = R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2]
+        for i in range(8):
+            out[3 + i] = 0.0
+            for j in range(6):
+                out[3 + i] += P[i, j] * w[j]
+        for i in range(6):
+            out[11 + i] = 0.0
+            for j in range(8):
+                out[11 + i] += B[i, j] * u[j]
+        out[17] = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+        out[18] = R[2, 0] * v[0] + R[2, 1] * v[1] + R[2, 2] * v[2]
+
+    names = {"R.T @ v": slice(0, 3), "pinv @ w": slice(3, 11), "B @ u": slice(11, 17),
+             "q.dot(q)": slice(17, 18), "R[2] @ v": slice(18, 19)}
+    rng = np.random.default_rng(0)
+    bad = {k: {n: 0 for n in names} for k in ("numba_np_dot", "plain_loop")}
+    out = np.empty(19)
+    for _ in range(cases):
+        R, P, B = rng.normal(size=(3, 3)), rng.normal(size=(8, 6)), rng.normal(size=(6, 8))
+        v, w, u, q = rng.normal(size=3), rng.normal(size=6), rng.normal(size=8), rng.normal(size=4)
+        want = np.concatenate([R.T @ v, P @ w, B @ u, [q.dot(q)], [R[2] @ v]])
+        for kind, fn in (("numba_np_dot", products), ("plain_loop", loops)):
+            fn(R, v, P, w, B, u, q, out)
+            for n, sl in names.items():
+                bad[kind][n] += int(out[sl].tobytes() != want[sl].tobytes())
+    return {"cases": cases, "differ_from_numpy": bad}
+
+
 def _digest(arrays: dict[str, Any]) -> str:
     h = hashlib.sha256()
     for k in sorted(arrays):
@@ -114,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--out", default="docs/results/fast-flight/jit-control.json")
     ap.add_argument("--tree", action="append", default=[], metavar="NAME=PATH")
+    ap.add_argument("--blas-cases", type=int, default=5000)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -185,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             thrusts[kind] = h.hexdigest()[:16]
 
     trees = _trees(args.tree, args.mission, args.rounds) if args.tree else {}
+    blas = blas_check(args.blas_cases)
     with tempfile.TemporaryDirectory() as cache:
         cold_s = _one_off(cache)
         warm_s = _one_off(cache)
@@ -215,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         "replay_identical": thrusts["compiled"] == thrusts["python"],
         "kernel_first_call_s": {"cold_cache_compile": cold_s, "cached_load": warm_s},
         "trees": trees,
+        "blas_check": blas,
     }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -226,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, row in trees.items():
         print(f"tree {name}: control stage {row['stage_us_per_update_median']['control']:.1f} "
               "µs/update (second flight, median)")
+    print(f"matrix products differing from numpy's in {blas['cases']} cases: "
+          f"{blas['differ_from_numpy']}")
     print(f"identical trajectories {doc['trajectories_identical']}, replayed thrusts "
           f"{doc['replay_identical']}; kernel first call: {cold_s:.2f} s cold cache, "
           f"{warm_s:.2f} s cached; load {load0[0]:.2f} -> {load1[0]:.2f}; wrote {out}")
