@@ -12,7 +12,8 @@ through a fresh controller of each kind, ``--repeat`` passes, best pass kept (a
 preempted pass only ever reads slower); each replayed state is fresh and its heading is
 read first, as the flight loop does for the guidance before the controller. Last, the
 kernel's one-off cost in fresh processes: compiled into an empty numba cache
-(``NUMBA_CACHE_DIR``), then loaded from that cache. With ``--tree NAME=PATH`` (e.g.
+(``NUMBA_CACHE_DIR``), then loaded from that cache, alone and after the hydrodynamics
+kernel (as a compiled flight loads both). With ``--tree NAME=PATH`` (e.g.
 main before and this tree after) each round also runs one child process per tree, back to
 back, with ``PYTHONPATH`` set to the tree: it flies the same flight twice (the second
 warm) with compiled hydrodynamics, the flight's own controller, and reports the stages
@@ -43,13 +44,18 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 ONE_OFF = """
-import time
+import sys, time
+import mujoco
 from auvsim import flight
 from auvsim.vehicle import load_model
 import numpy as np
 from auvsim.control import VehicleState
 from auvsim.guidance import GuidanceMode, GuidanceOutput
-ctl = flight.assemble_vehicle(load_model(), None, compiled=True).controller
+model = load_model()
+vehicle = flight.assemble_vehicle(model, None, compiled=True)
+if sys.argv[1] == "after-hydro":  # the hydrodynamics kernel loaded (and stepped) first
+    vehicle.hydro.step(mujoco.MjData(model), 1)
+ctl = vehicle.controller
 st = VehicleState(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
 g = GuidanceOutput(np.ones(3), np.zeros(3), 0.0, 0.0, GuidanceMode.TRANSIT, 0, 0.0, 0.0, 0.0)
 c = time.perf_counter()
@@ -145,9 +151,9 @@ def _digest(arrays: dict[str, Any]) -> str:
     return h.hexdigest()[:16]
 
 
-def _one_off(cache_dir: str) -> float:
+def _one_off(cache_dir: str, when: str = "alone") -> float:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", ONE_OFF], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", ONE_OFF, when], env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     if out[1] != "True":
         raise RuntimeError("the controller did not compile")
@@ -237,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as cache:
         cold_s = _one_off(cache)
         warm_s = _one_off(cache)
+        after_hydro_s = _one_off(cache, "after-hydro")
     load1 = os.getloadavg()
 
     def median(kind: str, stage: str) -> float:
@@ -262,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         "replay_best_us": {k: min(v) for k, v in replay.items()},
         "replay_thrust_digests": thrusts,
         "replay_identical": thrusts["compiled"] == thrusts["python"],
-        "kernel_first_call_s": {"cold_cache_compile": cold_s, "cached_load": warm_s},
+        "kernel_first_call_s": {"cold_cache_compile": cold_s, "cached_load": warm_s,
+                                "cached_load_after_hydro_kernel": after_hydro_s},
         "trees": trees,
         "blas_check": blas,
     }
@@ -280,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{blas['differ_from_numpy']}")
     print(f"identical trajectories {doc['trajectories_identical']}, replayed thrusts "
           f"{doc['replay_identical']}; kernel first call: {cold_s:.2f} s cold cache, "
-          f"{warm_s:.2f} s cached; load {load0[0]:.2f} -> {load1[0]:.2f}; wrote {out}")
+          f"{warm_s:.2f} s cached ({after_hydro_s:.2f} s after the hydro kernel); "
+          f"load {load0[0]:.2f} -> {load1[0]:.2f}; wrote {out}")
     return 0
 
 
