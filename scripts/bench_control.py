@@ -48,14 +48,17 @@ def child(mission: float, calls: int, repeat: int) -> dict[str, Any]:
     ctl = fl.vehicle.controller
     inputs = []
     update = ctl.update
+    # the flight loop's call: thrust_command (update before it existed)
+    name = "thrust_command" if hasattr(ctl, "thrust_command") else "update"
+    call = getattr(ctl, name)
 
     def recording(t: float, state: Any, g: Any) -> Any:
         inputs.append((t, state, g))
-        return update(t, state, g)
+        return call(t, state, g)
 
-    vars(ctl)["update"] = recording  # the flight loop calls controller.update
+    vars(ctl)[name] = recording
     log = flight.fly(fl)
-    del vars(ctl)["update"]
+    del vars(ctl)[name]
     stage_us = {k: v / log.updates * 1e6 for k, v in log.stage_s.items()}
     clock = time.perf_counter
     best = float("inf")
