@@ -201,6 +201,7 @@ class Controller:
                 self._state = np.zeros(kernel.NSTATE)
                 self._out = np.zeros(kernel.NOUT)
                 self._thrust = self._out[kernel.O_THRUST : kernel.O_THRUST + 8]
+                self._outputs = kernel.outputs
         self.reset()
 
     @property
@@ -225,9 +226,9 @@ class Controller:
         the kernel's output vector when first read after a sample."""
         out = self._last
         if out is None and self._t_out == self._t_out:
-            o = self._out.copy()
-            out = self._last = ControlOutput(o[0:8], o[8:14], o[14:20], float(o[20]),
-                                             o[21:25], o[25:29], self._t_out)
+            thrust, wrench, applied, scale, axis, sched = self._outputs(self._out.copy())
+            out = self._last = ControlOutput(thrust, wrench, applied, scale, axis, sched,
+                                             self._t_out)
         return out
 
     @property

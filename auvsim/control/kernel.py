@@ -35,7 +35,7 @@ try:  # numba is a dependency; the Python path stays the reference without it
 except ImportError:  # pragma: no cover - numba is installed with the project
     AVAILABLE = False
 
-__all__ = ["AVAILABLE", "NOUT", "NSTATE", "pack", "update"]
+__all__ = ["AVAILABLE", "NOUT", "NSTATE", "outputs", "pack", "update"]
 
 ANTI_WINDUP_CODE = {"back-calculation": 0.0, "clamping": 1.0, "none": 2.0}
 PROFILE_CODE = {"uniform": 0.0, "power-law": 1.0, "table": 2.0}
@@ -60,6 +60,15 @@ O_THRUST, O_WRENCH, O_APPLIED, O_SCALE, O_AXIS, O_SCHED, O_PWM = 0, 8, 14, 20, 2
 _W_R, _W_LVL, _W_FB, _W_E, _W_RE, _W_REF, _W_MEAS, _W_KP, _W_KI, _W_KD, _W_V = (
     37, 46, 49, 52, 56, 60, 64, 68, 72, 76, 80)
 NOUT = 84
+
+
+def outputs(out: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray,
+                                      np.ndarray]:
+    """Views of an output vector as :class:`~auvsim.control.controller.ControlOutput`'s
+    fields before ``t``: thrust, wrench, applied wrench, scale, axis command, schedule."""
+    return (out[O_THRUST : O_THRUST + 8], out[O_WRENCH : O_WRENCH + 6],
+            out[O_APPLIED : O_APPLIED + 6], float(out[O_SCALE]), out[O_AXIS : O_AXIS + 4],
+            out[O_SCHED : O_SCHED + 4])
 
 
 def _interp_table(xp: list[float], fp: list[float]) -> list[float]:
