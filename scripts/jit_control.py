@@ -89,7 +89,10 @@ def _trees(trees: list[str], mission: float, rounds: int) -> dict[str, Any]:
             text = subprocess.run([sys.executable, __file__, "--child", "--mission",
                                    str(mission)], env=env, check=True, capture_output=True,
                                   text=True).stdout
-            row = out.setdefault(name, {"tree": path, "stage_us_per_update": []})
+            commit = subprocess.run(["git", "-C", path, "rev-parse", "--short", "HEAD"],
+                                    capture_output=True, text=True).stdout.strip()
+            row = out.setdefault(name, {"tree": path, "commit": commit,
+                                        "stage_us_per_update": []})
             row["stage_us_per_update"].append(json.loads(text.strip().splitlines()[-1]))
     for row in out.values():
         runs = row["stage_us_per_update"]

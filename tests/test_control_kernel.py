@@ -10,8 +10,10 @@ cover the configuration, and a flight must be the same either way.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import pickle
 from types import SimpleNamespace
 
 import numpy as np
@@ -131,6 +133,28 @@ def test_the_hold_and_reset_match_the_python_path(vehicle) -> None:  # noqa: ANN
     for k in range(5):
         st, ref = _inputs(rng, k)
         _assert_same(a, b, a.update(k * a.period, st, ref), b.update(k * b.period, st, ref))
+
+
+def test_a_pickled_or_copied_compiled_controller_goes_on_alike(vehicle) -> None:  # noqa: ANN001
+    """Mid-run, pickled and deep-copied: both copies stay compiled and give the original's
+    samples to the bit, and the thrust they hand the flight loop is live (a view into
+    their own output, not a stale copy)."""
+    a, b = _pair(vehicle, current=CURRENTS["turbulent"])
+    rng = np.random.default_rng(4)
+    for k in range(5):
+        st, ref = _inputs(rng, k)
+        a.update(k * a.period, st, ref)
+        b.update(k * b.period, st, ref)
+    copies = [pickle.loads(pickle.dumps(b)), copy.deepcopy(b)]
+    for k in range(5, 12):
+        st, ref = _inputs(rng, k)
+        t = k * a.period
+        oa = a.update(t, st, ref)
+        for c in copies:
+            assert c.compiled
+            thrust = c.thrust_command(t, st, ref)
+            assert thrust.tobytes() == oa.thrust.tobytes()
+            _assert_same(a, c, oa, c.last)
 
 
 def test_the_angle_wrap_and_the_thruster_curve_are_their_python_references(vehicle) -> None:  # noqa: ANN001

@@ -197,12 +197,31 @@ class Controller:
             packed = kernel.pack(self) if kernel is not None else None
             if packed is not None:
                 self.kernel_params = packed
-                self._kernel = kernel.update
                 self._state = np.zeros(kernel.NSTATE)
                 self._out = np.zeros(kernel.NOUT)
-                self._thrust = self._out[kernel.O_THRUST : kernel.O_THRUST + 8]
-                self._outputs = kernel.outputs
+                self._bind_kernel()
         self.reset()
+
+    def _bind_kernel(self) -> None:
+        """The compiled function, and the thrust as a view into the output vector."""
+        kernel = _kernel_module()
+        self._kernel = kernel.update
+        self._outputs = kernel.outputs
+        self._thrust = self._out[kernel.O_THRUST : kernel.O_THRUST + 8]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (or deep-copied) without the compiled function and the thrust view
+        (pickle would copy the view on its own); :meth:`__setstate__` binds them again."""
+        state = dict(self.__dict__)
+        for name in ("_kernel", "_outputs", "_thrust"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kernel = None
+        if self.kernel_params is not None:
+            self._bind_kernel()
 
     @property
     def compiled(self) -> bool:
