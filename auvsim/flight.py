@@ -139,7 +139,8 @@ def assemble_vehicle(
     integrators alone fight it. The thrusters are T200s at ``supply_voltage`` (V): their
     actuators' ``ctrlrange`` becomes the curve's limits (set on ``model``) and the
     controller commands them through the curve (:mod:`auvsim.thrusters`). ``compiled``:
-    the hydrodynamic forces from :mod:`auvsim.hydro_kernel` (the same bits, faster).
+    the hydrodynamic forces from :mod:`auvsim.hydro_kernel` and the controller's samples
+    from :mod:`auvsim.control.kernel` (the same bits, faster).
     """
     curve = t200_curve(supply_voltage)
     set_thrust_limits(model, curve.limits)
@@ -147,7 +148,8 @@ def assemble_vehicle(
     hydro = Hydrodynamics(model, None, params, current, compiled=compiled)
     design = design_gains(params, DesignTarget(sample_rate_hz=float(control_hz)))
     controller = Controller(params, thruster_matrix(model), design=design,
-                            current=current if feedforward else None, thrusters=curve)
+                            current=current if feedforward else None, thrusters=curve,
+                            compiled=compiled)
     return Vehicle(params, hydro, controller, curve)
 
 
@@ -600,9 +602,8 @@ def fly(flight: Flight, *, quiet: bool = True,
                         f"{guidance.length:.1f} m flown)"
                     )
                     break
-                out = controller.update(data.time, state, g)
-                data.ctrl[acts] = out.thrust if fault is None \
-                    else fault.apply(data.time, out.thrust)
+                thrust = controller.thrust_command(data.time, state, g)
+                data.ctrl[acts] = thrust if fault is None else fault.apply(data.time, thrust)
                 if wall_time_limit is not None and clock() - wall0 > wall_time_limit:
                     raise TimeoutError(f"the flight exceeded its wall-clock limit of "
                                        f"{wall_time_limit:g} s at t = {data.time:.1f} s")

@@ -14,7 +14,9 @@ only looked up at run time.
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -33,6 +35,19 @@ if TYPE_CHECKING:
     from auvsim.thrusters import ThrusterCurve
 
 __all__ = ["ControlOutput", "Controller", "VehicleState"]
+
+
+@functools.lru_cache(maxsize=1)
+def _kernel_module() -> Any:
+    """:mod:`auvsim.control.kernel` when numba compiles it here, else None (the Python
+    path, the same bits, with one warning saying why)."""
+    try:
+        from auvsim.control import kernel
+    except Exception as exc:  # a numba that cannot compile here: run the reference path
+        warnings.warn(f"compiled control unavailable ({exc}); using the Python path",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return kernel if kernel.AVAILABLE else None
 
 
 def _net_buoyancy(params: Any) -> float:
@@ -130,13 +145,20 @@ class Controller:
     :meth:`_learn_current`), for a vehicle that is not told it. :meth:`update` may be called
     every physics step: it recomputes only when a sample is due and holds the last
     output in between (zero-order hold).
+
+    ``compiled`` runs each sample as one call of :func:`auvsim.control.kernel.update`, the
+    same arithmetic compiled (the same bits); the PID's integral and derivative filter then
+    live in the kernel's state vector, and :attr:`last` is built from its output vector
+    when read. A configuration the kernel does not cover (``estimate_current``, a current
+    field of another class; see :func:`auvsim.control.kernel.pack`) keeps this Python path,
+    the reference, as does a missing numba.
     """
 
     def __init__(self, params: ControlParams, thruster_matrix: np.ndarray, *,
                  design: GainDesign | None = None, current: CurrentField | None = None,
                  anti_windup: str = "back-calculation", schedule: bool = True,
                  estimate_current: bool = False, estimate_time_constant: float = 20.0,
-                 thrusters: ThrusterCurve | None = None) -> None:
+                 thrusters: ThrusterCurve | None = None, compiled: bool = False) -> None:
         if not (math.isfinite(estimate_time_constant) and estimate_time_constant > 0):
             raise ValueError("estimate_time_constant must be a positive number of seconds")
         self.params = params
@@ -166,7 +188,45 @@ class Controller:
             if type(current) is CurrentField and current.is_uniform else None)
         self.pid = PID(self.design.gains(np.zeros(4)), self.period, lower=lim[:, 0],
                        upper=lim[:, 1], anti_windup=anti_windup)
+        #: the compiled sample's parameters (:mod:`auvsim.control.kernel`), None on the
+        #: Python path (not asked for, numba missing, or a configuration it does not cover)
+        self.kernel_params: np.ndarray | None = None
+        self._kernel: Any = None
+        if compiled:
+            kernel = _kernel_module()
+            packed = kernel.pack(self) if kernel is not None else None
+            if packed is not None:
+                self.kernel_params = packed
+                self._state = np.zeros(kernel.NSTATE)
+                self._out = np.zeros(kernel.NOUT)
+                self._bind_kernel()
         self.reset()
+
+    def _bind_kernel(self) -> None:
+        """The compiled function, and the thrust as a view into the output vector."""
+        kernel = _kernel_module()
+        self._kernel = kernel.update
+        self._outputs = kernel.outputs
+        self._thrust = self._out[kernel.O_THRUST : kernel.O_THRUST + 8]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (or deep-copied) without the compiled function and the thrust view
+        (pickle would copy the view on its own); :meth:`__setstate__` binds them again."""
+        state = dict(self.__dict__)
+        for name in ("_kernel", "_outputs", "_thrust"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kernel = None
+        if self.kernel_params is not None:
+            self._bind_kernel()
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`update` runs the compiled sample (:mod:`auvsim.control.kernel`)."""
+        return self._kernel is not None
 
     def reset(self) -> None:
         self.pid.reset()
@@ -174,7 +234,21 @@ class Controller:
         self._yaw_prev: float | None = None
         self._v_prev: tuple[float, float] | None = None
         self._c_hat = [0.0, 0.0]
-        self.last: ControlOutput | None = None
+        self._last: ControlOutput | None = None
+        self._t_out = math.nan  # the compiled path's last sample time (NaN: none yet)
+        if self._kernel is not None:
+            self._state[:] = 0.0
+
+    @property
+    def last(self) -> ControlOutput | None:
+        """The latest sample (None before the first); on the compiled path built from
+        the kernel's output vector when first read after a sample."""
+        out = self._last
+        if out is None and self._t_out == self._t_out:
+            thrust, wrench, applied, scale, axis, sched = self._outputs(self._out.copy())
+            out = self._last = ControlOutput(thrust, wrench, applied, scale, axis, sched,
+                                             self._t_out)
+        return out
 
     @property
     def current_estimate(self) -> np.ndarray:
@@ -225,8 +299,13 @@ class Controller:
 
     def update(self, t: float, state: VehicleState, ref: GuidanceOutput) -> ControlOutput:
         """Thrust commands at time ``t`` (s) for the reference ``ref``."""
-        if self.last is not None and self._t_next is not None and t < self._t_next - 1e-9:
-            return self.last
+        if self._kernel is not None:
+            self._sample_compiled(t, state, ref)
+            out = self.last
+            assert out is not None
+            return out
+        if self._last is not None and self._t_next is not None and t < self._t_next - 1e-9:
+            return self._last
         self._t_next = (t if self._t_next is None else self._t_next) + self.period
         if self._t_next <= t:
             self._t_next = t + self.period
@@ -276,8 +355,33 @@ class Controller:
         self.pid.commit_floats(applied)
         if self.estimate_current:
             self._learn_current(c, s, applied, (vx, vy), (bx, by))
-        self.last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
-                                  np.array(sched), float(t))
-        return self.last
+        out = self._last = ControlOutput(thrust, wrench, applied_w, scale, np.array(u),
+                                         np.array(sched), float(t))
+        return out
+
+    def thrust_command(self, t: float, state: VehicleState, ref: GuidanceOutput) -> np.ndarray:
+        """``update(t, state, ref).thrust`` (N, 8) for the flight loop, which copies it
+        into the actuators at once: on the compiled path the kernel's own output, valid
+        until the next update, without building the :class:`ControlOutput` (:attr:`last`
+        still gives it)."""
+        if self._kernel is None:
+            return self.update(t, state, ref).thrust
+        self._sample_compiled(t, state, ref)
+        return self._thrust
+
+    def _sample_compiled(self, t: float, state: VehicleState, ref: GuidanceOutput) -> None:
+        """:meth:`update` through :func:`auvsim.control.kernel.update`: the hold, then one
+        compiled call (the same bits) that leaves the sample in the output vector."""
+        t_next = self._t_next
+        if t_next is not None and t < t_next - 1e-9 and self._t_out == self._t_out:
+            return
+        t_next = (t if t_next is None else t_next) + self.period
+        self._t_next = t_next if t_next > t else t + self.period
+        self._kernel(self.kernel_params, self._state, self._out, float(t), state.position,
+                     state.quaternion, state.velocity, state.angular_velocity,
+                     ref.position_ref, ref.velocity_ref, float(ref.yaw_ref),
+                     float(ref.yaw_rate_ref))
+        self._t_out = float(t)
+        self._last = None
 
 
