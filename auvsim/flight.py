@@ -46,6 +46,7 @@ vehicle that lags its reference; it is the margin of the still-water limit befor
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import functools
 import math
@@ -207,6 +208,11 @@ class Recorder:
         r[0] = len(b["t"])  # the capacity
         self._ref_col = b["pos_ref"]
 
+    def _python_clearance(self, data: mujoco.MjData, n: int) -> None:
+        """Row ``n``'s clearance where the twin leaves it to Python (NumPy's min over
+        every obstacle)."""
+        self._buf["clearance"][n] = float(np.array(self._monitor._clearance(data)).min())
+
     def _bind(self, data: mujoco.MjData) -> None:
         qa, da, acts = self._qa, self._da, self._acts
         self._data = data
@@ -235,7 +241,7 @@ class Recorder:
             # the twin writes the row but pos_ref (leg -1: no reference, pos_ref = pos)
             if mon._mk.record(pk.N, pk.F, rec, n, t,
                               -1 if ref is None else ref.segment, mode):
-                self._buf["clearance"][n] = float(np.array(mon._clearance(data)).min())
+                self._python_clearance(data, n)
             if ref is not None:
                 self._ref_col[n] = ref.position_ref
             self.n = n + 1
@@ -530,6 +536,91 @@ class FlightLog:
     stage_s: dict[str, float] = field(default_factory=dict)
 
 
+class _FastLoop:
+    """The Python side of the compiled flight loop (:mod:`auvsim.loop_kernel`) for one
+    flight: its arguments, packed once, and the state it shares with the Python stages
+    (the guidance's mode, the controller's hold, the recorder's row count)."""
+
+    def __init__(self, flight: Flight, lk: Any) -> None:
+        world, data = flight.world, flight.data
+        model = world.model
+        hydro, controller = flight.vehicle.hydro, flight.vehicle.controller
+        mon, rec, guidance = flight.monitor, flight.recorder, flight.guidance
+        self.lk, self.data, self.flight = lk, data, flight
+        _, binding = hydro._views(data)
+        self.binding = binding
+        acts = np.asarray(world.thruster_actuators, dtype=np.int64)
+        iv = np.zeros(lk.NI, dtype=np.int64)
+        iv[lk.I_MODEL], iv[lk.I_DATA] = int(model._address), int(data._address)
+        iv[lk.I_TIME] = data.energy.ctypes.data - 8  # mjData: time, then energy[2]
+        # mjData: ncon follows warning[] and timer[] (its 16-byte mjTimerStat)
+        iv[lk.I_NCON] = data.timer.duration.ctypes.data + 16 * len(data.timer)
+        iv[lk.I_QPOS] = data.qpos.ctypes.data + 8 * world.qpos_adr
+        iv[lk.I_QVEL] = data.qvel.ctypes.data + 8 * world.dof_adr
+        iv[lk.I_CTRL] = data.ctrl.ctypes.data
+        iv[lk.I_NU] = len(data.ctrl)
+        iv[lk.I_ARMED] = binding._armed.ctypes.data
+        iv[lk.I_HTIME] = binding._time.ctypes.data
+        iv[lk.I_NCTRL], iv[lk.I_NREC] = flight.rates.control_steps, flight.rates.record_steps
+        iv[lk.I_GS] = guidance._S
+        iv[lk.I_NACT] = len(acts)
+        fv = np.zeros(lk.NF)
+        fv[lk.F_CDT] = flight.rates.control_dt
+        fv[lk.F_PERIOD] = controller.period
+        fv[lk.F_STALL] = guidance.settings.stall_time
+        self.iv, self.fv, self.acts = iv, fv, acts
+        pk = mon._kernel
+        self.args = (pk.N, pk.F, guidance._A, controller.kernel_params, controller._state,
+                     controller._out, rec._rec, acts)
+        self.controller, self.monitor, self.recorder = controller, mon, rec
+        # the two fields found by the layout above, checked against the bindings' own
+        # (ncon and the four counts after it): else the per-update loop
+        counts = np.ctypeslib.as_array((ctypes.c_int * 5).from_address(int(iv[lk.I_NCON])))
+        self.ok = (ctypes.c_double.from_address(int(iv[lk.I_TIME])).value == data.time
+                   and counts.tolist() == [data.ncon, data.ne, data.nf, data.nl, data.nefc])
+
+    @staticmethod
+    def covers(flight: Flight) -> Any:
+        """:mod:`auvsim.loop_kernel` where it covers ``flight`` (every stage on its twin,
+        no navigation estimate, no thruster fault, no water the monitor must be given
+        from Python), else None (the per-update loop)."""
+        if flight.navigation is not None or (
+                flight.disturbance is not None and flight.disturbance.fault is not None):
+            return None
+        from auvsim import hydro_kernel, loop_kernel
+
+        v, mon = flight.vehicle, flight.monitor
+        if not (loop_kernel.AVAILABLE and v.hydro.compiled and hydro_kernel.AVAILABLE
+                and mon._kernel is not None and not mon._kernel.given_water
+                and flight.guidance._A is not None and v.controller._kernel is not None
+                and flight.recorder._rec is not None
+                and len(flight.world.thruster_actuators) == 8):
+            return None
+        return loop_kernel
+
+    def ready(self, data: mujoco.MjData) -> bool:
+        """Whether the twins are bound to ``data`` now (the first update binds them)."""
+        b = self.binding
+        return (b is not None and b.active() and self.monitor._data is data
+                and self.recorder._data is data and b.bound)
+
+    def run(self, step: int, shown: float, mode: int, has_g: bool, updates: int) -> int:
+        """:func:`auvsim.loop_kernel.run` from grid ``step``: its ``RET_*`` code."""
+        lk, iv, fv, c = self.lk, self.iv, self.fv, self.controller
+        iv[lk.I_STEP], iv[lk.I_MODE], iv[lk.I_HAS_G] = step, mode, has_g
+        iv[lk.I_UPDATES], iv[lk.I_ROW], iv[lk.I_SAMPLES] = updates, self.recorder.n, 0
+        fv[lk.F_SHOWN] = shown
+        fv[lk.F_TNEXT] = math.nan if c._t_next is None else c._t_next
+        fv[lk.F_TOUT] = c._t_out
+        ret = int(lk.run(iv, fv, *self.args))
+        c._t_next = None if fv[lk.F_TNEXT] != fv[lk.F_TNEXT] else float(fv[lk.F_TNEXT])
+        c._t_out = float(fv[lk.F_TOUT])
+        if iv[lk.I_SAMPLES]:
+            c._last = None
+        self.recorder.n = int(iv[lk.I_ROW])
+        return ret
+
+
 def fly(flight: Flight, *, quiet: bool = True,
         wall_time_limit: float | None = None) -> FlightLog:
     """Fly ``flight`` from its start to the end of the mission (module docstring).
@@ -562,27 +653,76 @@ def fly(flight: Flight, *, quiet: bool = True,
     clock = time.perf_counter
     spent = dict.fromkeys(STAGES, 0.0)
     wall0 = clock()
+    fast_k = _FastLoop.covers(flight)
+    fast = None if fast_k is None else _FastLoop(flight, fast_k)
+    if fast is not None and not fast.ok:
+        fast = None
+    phase, code, stop = 0, 0, None
     try:
         while True:
+            if fast is not None and fast.ready(data):
+                # the compiled loop, until something rare: that one event in Python below
+                c = clock()
+                before = updates
+                ret = fast.run(step, shown, mode, g is not None, updates)
+                spent["fast"] = spent.get("fast", 0.0) + clock() - c
+                iv = fast.iv
+                step, updates, code = int(iv[fast_k.I_STEP]), int(iv[fast_k.I_UPDATES]), int(
+                    iv[fast_k.I_CODE])
+                phase = 0
+                if ret == fast_k.RET_GUIDANCE:
+                    state = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7],
+                                                        data.qvel[da : da + 6])
+                    g = guidance._compiled_output(code, data.time, state.position)
+                    phase = 2
+                elif updates > before:
+                    g = guidance._compiled_output(0, data.time, data.qpos[qa : qa + 3])
+                    mode = int(g.mode)
+                if ret == fast_k.RET_PROGRESS:
+                    bar.update(int(data.time - shown))
+                    shown = int(data.time)
+                    if wall_time_limit is not None and clock() - wall0 > wall_time_limit:
+                        raise TimeoutError(f"the flight exceeded its wall-clock limit of "
+                                           f"{wall_time_limit:g} s at t = {data.time:.1f} s")
+                    continue
+                if ret == fast_k.RET_CONTACT:  # the rest of hydro.step's chunk, in Python
+                    monitor.observe_contacts(data, data.time - model.opt.timestep)
+                    nxt = int(iv[fast_k.I_NEXT])
+                    c4 = clock()
+                    hydro.step(data, nxt - step, monitor.observe_contacts)
+                    spent["physics"] += clock() - c4
+                    step = nxt
+                    if data.time - shown >= 1.0:
+                        bar.update(int(data.time - shown))
+                        shown = int(data.time)
+                    continue
+                phase = {fast_k.RET_MONITOR: 1, fast_k.RET_GUIDANCE: 2, fast_k.RET_RECORD: 3,
+                         fast_k.RET_CLEAR: 4}[ret]
             at_ctrl = step % n_ctrl == 0
             at_rec = step % n_rec == 0
-            if at_ctrl:
-                c0 = clock()
-                if step > 0:
-                    mujoco.mj_kinematics(model, data)
-                    mujoco.mj_collision(model, data)
-                # the start is observed too (a vehicle placed inside a cage is a contact)
-                stop = monitor.observe_check(data, control_dt if step > 0 else 0.0)
-                c1 = clock()
-                spent["monitor"] += c1 - c0
-                if stop is not None:
-                    status, message = stop
-                    break
-                state = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7],
-                                                    data.qvel[da : da + 6])
-                if nav is not None:  # guidance and control see the navigation estimate
-                    state = nav.seen(data.time, state)
-                g = guidance.update(data.time, state.position, state.velocity, state.yaw)
+            if at_ctrl and phase <= 2:
+                c0 = c1 = clock()
+                if phase <= 1:
+                    if phase == 0:
+                        if step > 0:
+                            mujoco.mj_kinematics(model, data)
+                            mujoco.mj_collision(model, data)
+                        # the start is observed too (a vehicle placed inside a cage is a
+                        # contact)
+                        stop = monitor.observe_check(data, control_dt if step > 0 else 0.0)
+                    else:  # the compiled loop's observation, finished in Python
+                        stop = monitor._observed(data, data.time, data.ncon, code)
+                    c1 = clock()
+                    spent["monitor"] += c1 - c0
+                    if stop is not None:
+                        status, message = stop
+                        break
+                    state = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7],
+                                                        data.qvel[da : da + 6])
+                    if nav is not None:  # guidance and control see the navigation estimate
+                        state = nav.seen(data.time, state)
+                    g = guidance.update(data.time, state.position, state.velocity, state.yaw)
+                assert g is not None
                 mode = int(g.mode)
                 c2 = clock()
                 spent["guidance"] += c2 - c1
@@ -609,13 +749,16 @@ def fly(flight: Flight, *, quiet: bool = True,
                                        f"{wall_time_limit:g} s at t = {data.time:.1f} s")
                 updates += 1
                 spent["control"] += clock() - c2
-            elif at_rec:
+            elif at_rec and phase == 0:
                 mujoco.mj_kinematics(model, data)
                 mujoco.mj_collision(model, data)
-            if at_rec:
+            if at_rec and phase <= 3:
                 c3 = clock()
                 rec.sample(data, g, mode)
                 spent["record"] += clock() - c3
+            elif phase == 4:  # the compiled loop wrote the row but its clearance
+                rec._python_clearance(data, rec.n - 1)
+            phase = 0
             nxt = min((step // n_ctrl + 1) * n_ctrl, (step // n_rec + 1) * n_rec)
             c4 = clock()
             # every step with a contact is shown to the monitor: no contact goes unseen

@@ -470,27 +470,37 @@ class Guidance:
             except TypeError:  # not a contiguous float64 array: as the Python path reads it
                 position = np.ascontiguousarray(np.asarray(position, dtype=float).reshape(3))
                 code = self._step(A, t, position, vnorm, float(yaw))
-            (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
-             reached, inspected, self._stalled_c) = self._out.tolist()
-            if code:
-                self._finish_compiled(code, t, position, int(m), s_ref)
-            out = _new_output(GuidanceOutput)
-            out.__dict__.update(
-                position_ref=np.array((rx, ry, rz)),
-                velocity_ref=np.array((vx, vy, vz)),
-                yaw_ref=yaw_ref,
-                yaw_rate_ref=yaw_rate_ref,
-                mode=_MODES[int(m)],
-                segment=int(seg),
-                cross_track_error=xte,
-                path_s=s_ref,
-                hold_elapsed=hold_elapsed,
-                reached=None if reached < 0.0 else int(reached),
-                inspected=None if inspected < 0.0 else int(inspected),
-            )
-            return out
+            return self._compiled_output(code, t, position)
         if A is not None:
             self._leave_compiled()  # the twin takes a heading; the Python path goes on
+        return self._update_python(t, position, velocity, yaw)
+
+    def _compiled_output(self, code: int, t: float, position: np.ndarray) -> GuidanceOutput:
+        """After the compiled step (in :meth:`update` or the compiled flight loop,
+        :mod:`auvsim.loop_kernel`): Python's part of its ``code``, the output."""
+        (rx, ry, rz, vx, vy, vz, yaw_ref, yaw_rate_ref, m, seg, xte, s_ref, hold_elapsed,
+         reached, inspected, self._stalled_c) = self._out.tolist()
+        if code:
+            self._finish_compiled(code, t, position, int(m), s_ref)
+        out = _new_output(GuidanceOutput)
+        out.__dict__.update(
+            position_ref=np.array((rx, ry, rz)),
+            velocity_ref=np.array((vx, vy, vz)),
+            yaw_ref=yaw_ref,
+            yaw_rate_ref=yaw_rate_ref,
+            mode=_MODES[int(m)],
+            segment=int(seg),
+            cross_track_error=xte,
+            path_s=s_ref,
+            hold_elapsed=hold_elapsed,
+            reached=None if reached < 0.0 else int(reached),
+            inspected=None if inspected < 0.0 else int(inspected),
+        )
+        return out
+
+    def _update_python(self, t: float, position: np.ndarray, velocity: np.ndarray | None,
+                       yaw: float | None) -> GuidanceOutput:
+        """:meth:`update` in Python (the reference)."""
         # Plain float arithmetic throughout; every min/max of the original formulation
         # is written as the comparison Python's min/max make (first argument kept on a
         # tie), so the results are the same to the bit.

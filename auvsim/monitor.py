@@ -841,7 +841,12 @@ class Monitor:
             return self.check(data)
         if pk.given_water and self.current is not None:
             self._mk.set_water(pk, self.current.velocity_at(self._v_site_xpos, t))
-        code = self._mk.observe(pk.N, pk.F, t, dt, 1)
+        return self._observed(data, t, ncon, self._mk.observe(pk.N, pk.F, t, dt, 1))
+
+    def _observed(self, data: mujoco.MjData, t: float, ncon: int,
+                  code: int) -> tuple[str, str] | None:
+        """Python's part of the twin's observe + check ``code`` (here, or in the compiled
+        flight loop, :mod:`auvsim.loop_kernel`): the contacts, the stop."""
         if code & 1 or ncon:
             self._compiled_contacts(data, t, code & 1)
         return None if code < 4 else self._check_message(data, code >> 2)
