@@ -28,6 +28,14 @@ physics, ``mj_step`` recomputes both), so positions, distances and contacts belo
 the same instant as ``data.time``. Physics steps one at a time, and every step with a
 contact is shown to the monitor: no contact goes unseen.
 
+Where every stage runs its compiled twin (no navigation estimate, no thruster fault, no
+water the monitor needs from Python), the loop itself runs compiled
+(:mod:`auvsim.loop_kernel`): many updates per Python call, and back to the Python code
+below for each rare event (a contact, a stop, a guidance code, a row for Python, each
+second of mission for the progress bar and the wall-clock limit), so the flight is the
+same bits. Its wall time is ``FlightLog.stage_s["fast"]``; the other keys keep the
+Python stages' time.
+
 The flight ends when the guidance reports the mission done (status ``"completed"``),
 when it stalls (``"stalled"``: no progress along the path for the guidance's
 ``stall_time``, see :mod:`auvsim.guidance`), when the current is beyond what the
@@ -525,7 +533,8 @@ def assemble(
 @dataclass
 class FlightLog:
     """How a flight ended: status and message, physics steps and controller updates,
-    the mission clock at the end (s), the loop's wall clock (s) and its split by stage."""
+    the mission clock at the end (s), the loop's wall clock (s) and its split by stage
+    (:data:`STAGES`, and ``"fast"``: the compiled loop's time, where it ran)."""
 
     status: str
     message: str
@@ -628,7 +637,8 @@ def fly(flight: Flight, *, quiet: bool = True,
     With a disturbance, guidance and control get the navigation estimate of the state
     (the monitor and the recorder keep the truth) and the thruster fault scales the
     applied commands. ``wall_time_limit`` (s of wall clock) raises TimeoutError when
-    the loop runs longer.
+    the loop runs longer (checked at each update, and in the compiled loop at each
+    second of mission).
     """
     model, data = flight.world.model, flight.data
     hydro, controller = flight.vehicle.hydro, flight.vehicle.controller

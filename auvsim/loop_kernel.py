@@ -131,6 +131,7 @@ if AVAILABLE:
         o = S + _G_NSTATE
         Rm = np.empty((3, 3))
         v = np.empty(3)
+        pref, vref = np.empty(3), np.empty(3)  # contiguous: the controller's own signature
         n_ctrl, n_rec = iv[I_NCTRL], iv[I_NREC]
         step = iv[I_STEP]
         while True:
@@ -163,8 +164,10 @@ if AVAILABLE:
                 if not (t_next == t_next and t < t_next - 1e-9 and fv[F_TOUT] == fv[F_TOUT]):
                     t_next = (t if t_next != t_next else t_next) + fv[F_PERIOD]
                     fv[F_TNEXT] = t_next if t_next > t else t + fv[F_PERIOD]
-                    _cupdate(cP, cS, cO, t, pos, quat, vel, omega, gA[o : o + 3],
-                             gA[o + 3 : o + 6], gA[o + 6], gA[o + 7])
+                    for i in range(3):
+                        pref[i], vref[i] = gA[o + i], gA[o + 3 + i]
+                    _cupdate(cP, cS, cO, t, pos, quat, vel, omega, pref, vref, gA[o + 6],
+                             gA[o + 7])
                     fv[F_TOUT] = t
                     iv[I_SAMPLES] += 1
                 for i in range(nact):

@@ -74,3 +74,22 @@ def test_the_compiled_loop_is_not_taken_where_it_does_not_cover(group_a, group_a
 
 def test_the_compiled_loop_releases_the_gil():
     assert lk.run.targetoptions["nogil"] is True
+
+
+def test_flights_in_threads_are_the_flights_alone(group_a, group_a_plan):
+    """The compiled loop runs without the GIL: two flights at once, each as alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(current: tuple[float, float, float]) -> dict[str, bytes]:
+        fl = fm.assemble(group_a, group_a_plan, time_limit=3.0, current=current,
+                         compiled_hydrodynamics=True)
+        assert fm._FastLoop.covers(fl) is lk
+        log = fm.fly(fl)
+        assert log.stage_s["fast"] > 0.0
+        return {k: v.tobytes() for k, v in fl.recorder.arrays().items()}
+
+    currents = [(0.0, 0.0, 0.0), (0.3, 0.1, 0.0)]
+    alone = [one(c) for c in currents]
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(one, currents))
+    assert together == alone and alone[0] != alone[1]
