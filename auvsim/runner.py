@@ -53,6 +53,7 @@ __all__ = [
     "WALL_CLOCK_KEYS",
     "RunRecord",
     "battery_figures",
+    "finish_run",
     "Trajectory",
     "current_field",
     "default_time_limit",
@@ -191,10 +192,15 @@ def simulate(
                       current_feedforward=current_feedforward, disturbance=disturbance,
                       compiled_hydrodynamics=compiled_hydrodynamics)
     log = fly(flight, quiet=quiet, wall_time_limit=wall_time_limit)
+    return finish_run(flight, log)
+
+
+def finish_run(flight: Flight, log: FlightLog) -> tuple[RunRecord, Trajectory]:
+    """The :class:`RunRecord` and :class:`Trajectory` of ``flight`` flown (``log``)."""
     traj = Trajectory(**flight.recorder.arrays())
     record = _make_record(flight, log, traj)
-    if disturbance is not None:
-        record.extra["disturbance"] = disturbance.to_json()
+    if flight.disturbance is not None:
+        record.extra["disturbance"] = flight.disturbance.to_json()
     return record, traj
 
 

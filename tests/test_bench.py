@@ -129,6 +129,17 @@ def test_sim_render_and_scale_figures(quick) -> None:
     assert 0 < sim["loop_over_bare"] < math.inf
     assert sim["real_time_factor"] == pytest.approx(
         sim["mission_time_s"] / sim["loop_wall_s"], rel=1e-9)
+    # the batch: the same runs on one thread and on one per core, each to its time limit
+    walls = sim["batch_wall_s"]
+    n = sim["batch_threads"]
+    assert sorted(int(k) for k in walls) == sorted({1, n})
+    assert sim["batch_steps"] * 0.01 == pytest.approx(sim["batch_runs"] * sim["batch_mission_s"],
+                                                      abs=0.05 * sim["batch_runs"])
+    w = walls[str(n)]
+    assert sim["batch_over_bare_per_core"] == pytest.approx(
+        sim["batch_steps"] / w / n / sim["bare_steps_per_s"])
+    assert sim["batch_real_time_factor"] == pytest.approx(
+        sim["batch_steps"] * 0.01 / w, rel=0.01)
     for row in suites["render"].get("data", {}).get("rows", []):
         assert row["pipeline_frames_fps"] > 0 and row["bare_same_flags_fps"] > 0
         assert row["video_frames"] >= 2

@@ -9,6 +9,15 @@ on a model compiled by :func:`auvsim.world.build_world` from the same scenario, 
 waypoints and timestep (the same bodies, geoms, actuators and options), from the same
 start keyframe with zero controls, measured right after in the same process. The
 real-time factor is mission time / loop wall time. ``--quick`` flies the first 60 s.
+
+A 2 s flight first loads the compiled kernels (numba loads each from its cache on first
+call), so the timed flight measures the loop, not the one-off load
+(``scripts/kernel_cost.py`` measures that). Then the batch (:mod:`auvsim.batch`):
+:data:`BATCH_RUNS` runs of group-a, each :data:`BATCH_MISSION_S` s of mission in its own
+uniform current, flown once on one thread and once on one thread per core
+(``batch_threads``); ``batch_over_bare_per_core`` is the batch's physics steps per second
+per thread over the bare ``mj_step`` rate, ``batch_real_time_factor`` its mission seconds
+per wall second, and ``batch_speedup`` the threads' wall over one thread's.
 """
 
 from __future__ import annotations
@@ -24,6 +33,9 @@ NAME = "sim"
 QUICK_TIME_LIMIT = 60.0  # s of mission time in --quick
 BARE_STEPS_MAX = 60000
 BARE_REPEATS = 3
+BATCH_RUNS = 4
+BATCH_MISSION_S = 150.0
+BATCH_CURRENTS = ((0.0, 0.0, 0.0), (0.15, 0.0, 0.0), (0.0, -0.15, 0.0), (-0.1, 0.1, 0.0))
 
 
 def group_a_plan(ctx: BenchContext) -> Any:
@@ -69,6 +81,7 @@ def run(ctx: BenchContext) -> SuiteResult:
     plan = group_a_plan(ctx)
     limit = QUICK_TIME_LIMIT if ctx.quick else None
     ctx.log("sim: flying group-a")
+    runner.simulate(scenario, plan, time_limit=2.0, quiet=True, compiled_hydrodynamics=True)
     record, _ = runner.simulate(scenario, plan, time_limit=limit, quiet=ctx.quiet,
                                 compiled_hydrodynamics=True)
     ctx.cache[f"run:group-a:{ctx.seed}:{limit}"] = record
@@ -120,4 +133,41 @@ def run(ctx: BenchContext) -> SuiteResult:
             "physics_timestep_s": record.physics_timestep_s,
             "compiled_hydrodynamics": compiled,
             "control_hz": record.control_hz, "bare_steps": max(steps, 1000)}
-    return SuiteResult(NAME, tables=[t, share], data=data)
+    batch, bt = _batch(ctx, scenario, plan, bare)
+    data.update(batch)
+    return SuiteResult(NAME, tables=[t, share, bt], data=data)
+
+
+def _batch(ctx: BenchContext, scenario: Any, plan: Any, bare: float
+           ) -> tuple[dict[str, Any], Table]:
+    """The batch of runs on one thread, then on one per core (module docstring)."""
+    from auvsim.batch import default_threads, fly_batch
+    from auvsim.flight import assemble
+
+    threads = default_threads()
+    seconds = 20.0 if ctx.quick else BATCH_MISSION_S
+    walls: dict[int, float] = {}
+    steps = 0
+    mission = 0.0
+    for n in sorted({1, threads}):
+        flights = [assemble(scenario, plan, time_limit=seconds, current=c,
+                            compiled_hydrodynamics=True)
+                   for c in BATCH_CURRENTS[:BATCH_RUNS]]
+        ctx.log(f"sim: batch of {len(flights)} runs on {n} thread(s)")
+        t0 = time.perf_counter()
+        logs = fly_batch(flights, threads=n)
+        walls[n] = time.perf_counter() - t0
+        steps = sum(log.steps for log in logs)
+        mission = sum(log.t_end for log in logs)
+    t = Table(f"Batch: {BATCH_RUNS} runs of group-a ({seconds:g} s each, uniform currents) "
+              "in threads", ["threads", "wall s", "steps/s", "steps/s per thread",
+                             "per thread / bare mj_step", "real-time factor"])
+    for n, w in walls.items():
+        t.add(n, w, steps / w, steps / w / n, steps / w / n / bare, mission / w)
+    w = walls[threads]
+    data = {"batch_threads": threads, "batch_runs": BATCH_RUNS, "batch_mission_s": seconds,
+            "batch_steps": steps, "batch_wall_s": {str(k): v for k, v in walls.items()},
+            "batch_over_bare_per_core": steps / w / threads / bare,
+            "batch_real_time_factor": mission / w,
+            "batch_speedup": walls[1] / w}
+    return data, t

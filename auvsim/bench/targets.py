@@ -117,16 +117,22 @@ def _issue_11_12(t: Table, by: dict[str, SuiteResult], ctx: BenchContext) -> Non
     else:
         t.add("issue 11: single-flight loop >= 0.5 x bare mj_step", "not measured", "-")
     env = by.get("envelope")
+    if sim is not None and "batch_over_bare_per_core" in sim.data:
+        d = sim.data
+        ob, rt = d["batch_over_bare_per_core"], d["batch_real_time_factor"]
+        t.add("issue 11: batch >= 0.8 x bare mj_step per core, batch >= 1000x real time",
+              f"{fmt(ob, 4)} of bare per thread, {fmt(rt, 4)}x real time ({d['batch_runs']} "
+              f"runs on {d['batch_threads']} threads, {fmt(d['batch_speedup'], 3)}x one "
+              f"thread; auvsim.batch)", "yes" if ob >= 0.8 and rt >= 1000 else "no")
     if env is not None and "batch_over_bare_per_core_2_workers" in env.data:
         d = env.data
         ob, rt = d["batch_over_bare_per_core_2_workers"], d["batch_real_time_factor_2_workers"]
-        t.add("issue 11: batch >= 0.8 x bare mj_step per core, batch >= 1000x real time",
-              f"{fmt(ob, 4)} of bare per core, {fmt(rt, 4)}x real time (the envelope's "
-              f"runs on 2 worker processes; no in-process batch mode)",
+        t.add("issue 11: the envelope's runs as a batch (2 worker processes)",
+              f"{fmt(ob, 4)} of bare per core, {fmt(rt, 4)}x real time",
               "yes" if ob >= 0.8 and rt >= 1000 else "no")
-    else:
+    elif sim is None or "batch_over_bare_per_core" not in sim.data:
         t.add("issue 11: batch >= 0.8 x bare mj_step per core, batch >= 1000x real time",
-              "not measured (envelope suite not run)", "-")
+              "not measured (sim and envelope suites not run)", "-")
     order = by.get("order")
     big = [] if order is None else [r for r in order.data.get("large", [])
                                     if r.get("cages") == 100]
