@@ -11,11 +11,13 @@ trajectories must be identical (one SHA-256 over the recorder's arrays each). Th
 steps of one control update per call, best of ``--repeat`` passes. Last, the one-off cost
 in fresh processes: a 1 s flight with an empty numba cache (``NUMBA_CACHE_DIR``: every
 kernel compiled), with and without the compiled loop, and then from that cache. With
-``--bench FILE`` (the JSON of ``auvsim bench --suite sim``) its sim figures are copied in.
+``--bench NAME=FILE`` (the JSON of ``auvsim bench --suite sim``, e.g. of main and of this
+tree, run back to back) their sim figures are copied in.
 The machine is shared: the load average at the start and the end goes into ``--out``.
 
     python scripts/jit_loop.py [--mission 200] [--rounds 3] [--repeat 5]
-        [--bench /tmp/loop-sim.json] [--out docs/results/fast-flight/jit-loop.json]
+        [--bench after=/tmp/loop-sim.json --bench before=/tmp/main-sim.json]
+        [--out docs/results/fast-flight/jit-loop.json]
 """
 
 from __future__ import annotations
@@ -107,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mission", type=float, default=200.0)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--bench", default=None)
+    ap.add_argument("--bench", action="append", default=[])
     ap.add_argument("--out", default="docs/results/fast-flight/jit-loop.json")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
@@ -145,13 +147,15 @@ def main(argv: list[str] | None = None) -> int:
         "fast_loop_over_bare": bare / med["fast"],
         "one_off": one_off,
     }
-    if args.bench:
-        with open(args.bench, encoding="utf-8") as f:
+    out["bench_sim"] = {}
+    for spec in args.bench:
+        name, _, path = spec.partition("=")
+        with open(path, encoding="utf-8") as f:
             sim = json.load(f)["suites"]["sim"]["data"]
-        out["bench_sim"] = {k: sim[k] for k in (
+        out["bench_sim"][name] = {k: v for k, v in sim.items() if k in (
             "loop_over_bare", "loop_steps_per_s", "bare_steps_per_s", "real_time_factor",
             "us_per_control_update", "bare_us_per_control_update", "sim_steps",
-            "mission_time_s", "completed", "contacts") if k in sim}
+            "mission_time_s", "completed", "contacts") or "batch" in k}
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(out, f, indent=1)
     print(json.dumps({k: out[k] for k in ("median_us_per_update", "bare_mj_step_us_per_update",
