@@ -294,20 +294,26 @@ class Recorder:
         return {k: v[: self.n].copy() for k, v in self._buf.items()}
 
 
-# physics steps after which the compiled kernel pays back: its one-off load over its saving
-# per step, 134 096 steps on this machine (docs/results/fast-flight/kernel_cost.json)
-COMPILED_MIN_STEPS = 150_000
+# physics steps after which the compiled flight pays back: its one-off load (numba and
+# every cached kernel, 2.02 s) over its saving per step (134.4 us), 15 061 steps on this
+# machine (docs/results/fast-flight/kernel_cost.json, "flight"), with a third to spare
+COMPILED_MIN_STEPS = 20_000
 
 
 def use_compiled_hydrodynamics(requested: bool | None, steps: float) -> bool:
-    """Whether a flight of about ``steps`` physics steps uses the compiled hydrodynamics.
+    """Whether a flight of about ``steps`` physics steps is compiled.
 
-    The compiled forces are the same bits as the Python ones and save about 9 µs a
-    physics step, but loading numba and the cached kernel costs about 1 s once per
-    process (docs/results/fast-flight/kernel_cost.json). ``None`` (auto) takes them when
-    this process has loaded them already or the flight is long enough to pay for it
-    (:data:`COMPILED_MIN_STEPS`); the envelope decides for its workers from the runs each
-    flies (:func:`auvsim.envelope.core.compiled_for`).
+    Compiled (the name is historical: the hydrodynamics were compiled first), the
+    hydrodynamics run inside ``mj_step`` (:mod:`auvsim.hydro_kernel`), the monitor,
+    recorder, guidance and controller run their compiled twins, and a flight they all
+    cover runs in the compiled loop (:mod:`auvsim.loop_kernel`): the same bits as the
+    Python path, about 134 µs a physics step faster, for a one-off load of about 2 s per
+    process (docs/results/fast-flight/kernel_cost.json). ``None`` (auto) compiles when
+    this process has loaded the kernels already or the flight is long enough to pay for
+    the load (:data:`COMPILED_MIN_STEPS`); the envelope decides for its workers from the
+    runs each flies (:func:`auvsim.envelope.core.compiled_for`). The first compiled
+    flight after an install also compiles the kernels into numba's cache (tens of
+    seconds, once).
     """
     if requested is not None:
         return bool(requested)

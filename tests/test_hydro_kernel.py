@@ -146,7 +146,10 @@ def test_auto_compiles_for_long_flights_or_once_the_kernel_is_loaded(monkeypatch
 
 def test_an_envelope_worker_compiles_when_its_runs_pay_for_it() -> None:
     """The envelope's rule: the runs one worker flies, in physics steps, against the
-    compiled kernel's break-even (1 run of 760 s is 76 000 steps: not enough alone)."""
+    compiled flight's break-even (1 run of 760 s is 76 000 steps: enough alone; runs of
+    10 s, 1 000 steps each, from the 20th on)."""
+    import json
+    from pathlib import Path
     from types import SimpleNamespace
 
     from auvsim.envelope.core import compiled_for
@@ -154,6 +157,10 @@ def test_an_envelope_worker_compiles_when_its_runs_pay_for_it() -> None:
 
     full = SimpleNamespace(time_limit_s=None, nominal_duration_s=760.0)
     short = SimpleNamespace(time_limit_s=10.0, nominal_duration_s=760.0)
-    assert not compiled_for(full, 1) and compiled_for(full, 2)
-    assert COMPILED_MIN_STEPS == 150_000
-    assert not compiled_for(short, 149) and compiled_for(short, 150)
+    assert compiled_for(full, 1)
+    assert COMPILED_MIN_STEPS == 20_000
+    assert not compiled_for(short, 19) and compiled_for(short, 20)
+    # the threshold sits above the break-even measured by scripts/kernel_cost.py
+    cost = json.loads((Path(__file__).parents[1] / "docs/results/fast-flight/kernel_cost.json"
+                       ).read_text(encoding="utf-8"))
+    assert cost["flight"]["breakeven_steps"] < COMPILED_MIN_STEPS
