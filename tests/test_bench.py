@@ -140,6 +140,9 @@ def test_sim_render_and_scale_figures(quick) -> None:
         sim["batch_steps"] / w / n / sim["bare_steps_per_s"])
     assert sim["batch_real_time_factor"] == pytest.approx(
         sim["batch_steps"] * 0.01 / w, rel=0.01)
+    assert sim["batch_over_bare_threaded"] == pytest.approx(
+        sim["batch_over_bare_per_core"] * sim["bare_steps_per_s"]
+        / sim["bare_threaded_steps_per_s"])
     for row in suites["render"].get("data", {}).get("rows", []):
         assert row["pipeline_frames_fps"] > 0 and row["bare_same_flags_fps"] > 0
         assert row["video_frames"] >= 2

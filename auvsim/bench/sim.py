@@ -17,7 +17,10 @@ call), so the timed flight measures the loop, not the one-off load
 uniform current, flown once on one thread and once on one thread per core
 (``batch_threads``); ``batch_over_bare_per_core`` is the batch's physics steps per second
 per thread over the bare ``mj_step`` rate, ``batch_real_time_factor`` its mission seconds
-per wall second, and ``batch_speedup`` the threads' wall over one thread's.
+per wall second, and ``batch_speedup`` the threads' wall over one thread's. What bounds
+it: bare ``mj_step`` on as many threads at once (``mj_step(..., nstep)`` lets go of
+Python's lock), per thread (``bare_threaded_steps_per_s``); ``batch_over_bare_threaded``
+sets the batch against that.
 """
 
 from __future__ import annotations
@@ -70,6 +73,41 @@ def bare_steps_per_s(model: Any, steps: int, repeats: int = BARE_REPEATS) -> flo
     return median(rates)
 
 
+def bare_threaded_steps_per_s(model: Any, steps: int, threads: int,
+                              repeats: int = BARE_REPEATS) -> float:
+    """Median over ``repeats`` of the mean per-thread steps/s of ``threads`` bare
+    ``mj_step(model, data, nstep=steps)`` loops at once, one ``MjData`` each."""
+    import threading
+
+    import mujoco
+
+    def loop(data: Any, out: list[float], i: int) -> None:
+        t0 = time.perf_counter()
+        mujoco.mj_step(model, data, nstep=steps)
+        out[i] = steps / (time.perf_counter() - t0)
+
+    rates = []
+    callback = mujoco.get_mjcb_passive()
+    mujoco.set_mjcb_passive(None)
+    try:
+        for _ in range(repeats):
+            datas = [mujoco.MjData(model) for _ in range(threads)]
+            out = [0.0] * threads
+            for d in datas:
+                mujoco.mj_resetDataKeyframe(model, d, 0)
+                mujoco.mj_forward(model, d)
+            pool = [threading.Thread(target=loop, args=(d, out, i))
+                    for i, d in enumerate(datas)]
+            for th in pool:
+                th.start()
+            for th in pool:
+                th.join()
+            rates.append(sum(out) / threads)
+    finally:
+        mujoco.set_mjcb_passive(callback)
+    return median(rates)
+
+
 def run(ctx: BenchContext) -> SuiteResult:
     """Fly group-a, then time bare mj_step on the same compiled model."""
     runner = require("auvsim.runner", "the sim suite")
@@ -116,12 +154,20 @@ def run(ctx: BenchContext) -> SuiteResult:
     share.add("(reference) bare mj_step, same steps", record.sim_steps / bare,
               100.0 * record.sim_steps / bare / record.wall_time_s,
               1e6 * record.sim_steps / bare / updates)
-    share.notes.append(
-        f"Physics alone inside the loop (hydrodynamics + mj_step; hydrodynamics compiled "
-        f"inside mj_step: {compiled}): "
-        f"{record.sim_steps / physics:.0f} steps/s; timestep {record.physics_timestep_s} s, "
-        f"control {record.control_hz:g} Hz." if physics == physics and physics > 0 else
-        "The runner reported no physics time.")
+    fast = spent.get("fast", 0.0)
+    if fast > 0.5 * record.wall_time_s:
+        share.notes.append(
+            "The flight ran in the compiled loop (auvsim.loop_kernel): its physics, monitor, "
+            "guidance, control and rows are all in 'fast'; the other stages are the Python "
+            f"work between its returns. Timestep {record.physics_timestep_s} s, control "
+            f"{record.control_hz:g} Hz.")
+    else:
+        share.notes.append(
+            f"Physics alone inside the loop (hydrodynamics + mj_step; hydrodynamics compiled "
+            f"inside mj_step: {compiled}): "
+            f"{record.sim_steps / physics:.0f} steps/s; timestep {record.physics_timestep_s} "
+            f"s, control {record.control_hz:g} Hz." if physics == physics and physics > 0
+            else "The runner reported no physics time.")
     data = {"scenario": "group-a", "time_limit_s": limit, "sim_steps": record.sim_steps,
             "mission_time_s": record.mission_time_s, "loop_wall_s": record.wall_time_s,
             "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare,
@@ -133,13 +179,13 @@ def run(ctx: BenchContext) -> SuiteResult:
             "physics_timestep_s": record.physics_timestep_s,
             "compiled_hydrodynamics": compiled,
             "control_hz": record.control_hz, "bare_steps": max(steps, 1000)}
-    batch, bt = _batch(ctx, scenario, plan, bare)
+    batch, bt = _batch(ctx, scenario, plan, bare, world.model, max(steps, 1000))
     data.update(batch)
     return SuiteResult(NAME, tables=[t, share, bt], data=data)
 
 
-def _batch(ctx: BenchContext, scenario: Any, plan: Any, bare: float
-           ) -> tuple[dict[str, Any], Table]:
+def _batch(ctx: BenchContext, scenario: Any, plan: Any, bare: float, model: Any,
+           bare_steps: int) -> tuple[dict[str, Any], Table]:
     """The batch of runs on one thread, then on one per core (module docstring)."""
     from auvsim.batch import default_threads, fly_batch
     from auvsim.flight import assemble
@@ -165,9 +211,13 @@ def _batch(ctx: BenchContext, scenario: Any, plan: Any, bare: float
     for n, w in walls.items():
         t.add(n, w, steps / w, steps / w / n, steps / w / n / bare, mission / w)
     w = walls[threads]
+    threaded = bare_threaded_steps_per_s(model, bare_steps, threads)
+    t.add(f"(reference) bare mj_step, {threads} threads at once", "-", threaded * threads,
+          threaded, threaded / bare, "-")
     data = {"batch_threads": threads, "batch_runs": BATCH_RUNS, "batch_mission_s": seconds,
             "batch_steps": steps, "batch_wall_s": {str(k): v for k, v in walls.items()},
             "batch_over_bare_per_core": steps / w / threads / bare,
             "batch_real_time_factor": mission / w,
-            "batch_speedup": walls[1] / w}
+            "batch_speedup": walls[1] / w, "bare_threaded_steps_per_s": threaded,
+            "batch_over_bare_threaded": steps / w / threads / threaded}
     return data, t
