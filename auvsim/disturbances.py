@@ -195,46 +195,70 @@ class NavigationEstimate:
     ``N(0, sigma^2)`` per axis; between fixes it walks by ``N(0, drift^2 dt)`` per axis
     (dead reckoning from the true velocity with a random-walk bias). The depth and the
     velocity are the truth; the heading gets ``N(0, heading_sigma^2)`` at each call.
-    Every call draws three normals from ``rng`` whatever happens, so the draws depend
+    Every call takes three normals from ``rng`` whatever happens, so the draws depend
     only on the sequence of call times. Call :meth:`estimate` at each control update.
+
+    The normals are drawn :data:`BLOCK` calls at a time (a Generator's normals in one
+    draw are the same numbers, in order, as in many draws of three), and the state lives
+    in two small arrays, ``params`` and ``state`` (layout: the ``P_*`` and ``S_*``
+    offsets), so that the compiled flight loop (:mod:`auvsim.loop_kernel`) takes the
+    same estimate, from the same normals, as this class and hands it back in between.
     """
+
+    BLOCK = 2048  # calls per draw of normals
+    P_SIGMA, P_RATE, P_DRIFT, P_HEADING, P_T0 = range(5)
+    S_NEXT, S_FIX, S_HAS_T, S_T_LAST, S_EX, S_EY = range(6)
 
     def __init__(self, rng: np.random.Generator, *, sigma: float, rate_hz: float,
                  drift: float, heading_sigma_rad: float, t0: float = 0.0) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError("the fix rate must be a positive number of Hz")
         self.rng = rng
-        self.sigma = float(sigma)
-        self.rate_hz = float(rate_hz)
-        self.drift = float(drift)
-        self.heading_sigma = float(heading_sigma_rad)
-        self.t0 = float(t0)
-        self._fix = -1  # index of the last fix taken
-        self._t_last: float | None = None
-        self._ex = 0.0
-        self._ey = 0.0
+        self.params = np.array([float(sigma), float(rate_hz), float(drift),
+                                float(heading_sigma_rad), float(t0)])
+        # the next normal to use, the last fix taken (-1: none), whether a call was made
+        # and its time, the horizontal error
+        self.state = np.array([0.0, -1.0, 0.0, 0.0, 0.0, 0.0])
+        self.normals = rng.standard_normal(3 * self.BLOCK)
+
+    sigma = property(lambda self: float(self.params[self.P_SIGMA]))
+    rate_hz = property(lambda self: float(self.params[self.P_RATE]))
+    drift = property(lambda self: float(self.params[self.P_DRIFT]))
+    heading_sigma = property(lambda self: float(self.params[self.P_HEADING]))
+    t0 = property(lambda self: float(self.params[self.P_T0]))
 
     @property
     def error(self) -> tuple[float, float]:
         """The current horizontal position error (m): estimate minus truth."""
-        return (self._ex, self._ey)
+        return (float(self.state[self.S_EX]), float(self.state[self.S_EY]))
+
+    def refill(self) -> None:
+        """The next :data:`BLOCK` calls' normals, once the last block is used up."""
+        if int(self.state[self.S_NEXT]) + 3 > len(self.normals):
+            self.normals = self.rng.standard_normal(3 * self.BLOCK)
+            self.state[self.S_NEXT] = 0.0
 
     def estimate(self, t: float, true_position: ArrayLike, true_velocity: ArrayLike,
                  true_yaw: float) -> tuple[np.ndarray, np.ndarray, float]:
         """``(position, velocity, yaw)`` seen at time ``t`` (s) for the true state."""
-        nx, ny, nh = self.rng.standard_normal(3).tolist()
-        j = math.floor((t - self.t0) * self.rate_hz + 1e-9)
-        if j > self._fix:
-            self._fix = j
-            self._ex, self._ey = self.sigma * nx, self.sigma * ny
-        elif self._t_last is not None and t > self._t_last:
-            w = self.drift * math.sqrt(t - self._t_last)
-            self._ex += w * nx
-            self._ey += w * ny
-        self._t_last = t
+        self.refill()
+        st = self.state
+        sigma, rate, drift, heading, t0 = self.params.tolist()
+        i, fix, has_t, t_last, ex, ey = st.tolist()
+        k = int(i)
+        nx, ny, nh = self.normals[k : k + 3].tolist()
+        j = math.floor((t - t0) * rate + 1e-9)
+        if j > fix:
+            fix = float(j)
+            ex, ey = sigma * nx, sigma * ny
+        elif has_t and t > t_last:
+            w = drift * math.sqrt(t - t_last)
+            ex += w * nx
+            ey += w * ny
+        st[:] = (k + 3, fix, 1.0, t, ex, ey)
         px, py, pz = np.asarray(true_position, dtype=float).reshape(3).tolist()
-        p = np.array([px + self._ex, py + self._ey, pz])  # the truth plus the error
-        yaw = float(true_yaw) + self.heading_sigma * nh
+        p = np.array([px + ex, py + ey, pz])  # the truth plus the error
+        yaw = float(true_yaw) + heading * nh
         return p, np.array(true_velocity, dtype=float), yaw
 
     def seen(self, t: float, state: Any) -> Any:

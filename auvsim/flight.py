@@ -28,13 +28,15 @@ physics, ``mj_step`` recomputes both), so positions, distances and contacts belo
 the same instant as ``data.time``. Physics steps one at a time, and every step with a
 contact is shown to the monitor: no contact goes unseen.
 
-Where every stage runs its compiled twin (no navigation estimate, no thruster fault, no
-water the monitor needs from Python), the loop itself runs compiled
-(:mod:`auvsim.loop_kernel`): many updates per Python call, and back to the Python code
-below for each rare event (a contact, a stop, a guidance code, a row for Python, each
-second of mission for the progress bar and the wall-clock limit), so the flight is the
-same bits. Its wall time is ``FlightLog.stage_s["fast"]``; the other keys keep the
-Python stages' time.
+Where every stage runs its compiled twin (and any water the monitor is given is the
+turbulence of a uniform profile), the loop itself runs compiled
+(:mod:`auvsim.loop_kernel`), an envelope run's navigation estimate, thruster fault and
+turbulence included: many updates per Python call, and back to the Python code below
+for each rare event (a contact, a stop, a guidance code, a row for Python, the next
+block of navigation normals, and every second of mission for the progress bar and the
+wall-clock limit, every :data:`QUIET_PROGRESS_S` when quiet), so the flight is the same
+bits. Its wall time is ``FlightLog.stage_s["fast"]``; the other keys keep the Python
+stages' time.
 
 The flight ends when the guidance reports the mission done (status ``"completed"``),
 when it stalls (``"stalled"``: no progress along the path for the guidance's
@@ -77,7 +79,7 @@ from auvsim.control import (
     VehicleState,
     design_gains,
 )
-from auvsim.disturbances import NavigationEstimate, RunDisturbance
+from auvsim.disturbances import NavigationEstimate, RunDisturbance, ThrusterFault, TurbulentCurrent
 from auvsim.guidance import Guidance, GuidanceMode, GuidanceOutput, GuidanceSettings
 from auvsim.hydro import Hydrodynamics
 from auvsim.monitor import Monitor
@@ -551,6 +553,16 @@ class FlightLog:
     stage_s: dict[str, float] = field(default_factory=dict)
 
 
+# s of mission between the compiled loop's returns for the progress bar and the wall-clock
+# limit (1 s with a bar; quiet, the limit is checked every 10 s: ~10-20 ms of wall time)
+QUIET_PROGRESS_S = 10.0
+
+
+def _fault_of(flight: Flight) -> ThrusterFault | None:
+    """The flight's thruster fault (None: none)."""
+    return None if flight.disturbance is None else flight.disturbance.fault
+
+
 class _FastLoop:
     """The Python side of the compiled flight loop (:mod:`auvsim.loop_kernel`) for one
     flight: its arguments, packed once, and the state it shares with the Python stages
@@ -583,35 +595,65 @@ class _FastLoop:
         fv[lk.F_CDT] = flight.rates.control_dt
         fv[lk.F_PERIOD] = controller.period
         fv[lk.F_STALL] = guidance.settings.stall_time
-        self.iv, self.fv, self.acts = iv, fv, acts
+        fv[lk.F_EVERY] = 1.0
+        nav, fault = flight.navigation, _fault_of(flight)
+        iv[lk.I_FAULT] = -1 if fault is None else fault.thruster
+        if fault is not None:
+            fv[lk.F_FSCALE], fv[lk.F_FSTART] = fault.scale, fault.t_start
         pk = mon._kernel
+        hp = binding.params if binding is not None else np.zeros(1)
+        iv[lk.I_WATER] = -1
+        water_ok = True
+        if pk.given_water:  # the turbulence of a uniform profile: the kernel's own water
+            from auvsim.hydro_kernel import _MODE, _PROF, MODE_TURBULENT
+            from auvsim.monitor_kernel import _O_WATER
+
+            water_ok = bool(binding is not None and hp[_MODE] == MODE_TURBULENT
+                            and hp[_PROF] == 0.0 and isinstance(mon.current, TurbulentCurrent)
+                            and mon.current.profile == "uniform")
+            iv[lk.I_WATER] = int(pk.F[_O_WATER])
+        self.nav = nav
+        iv[lk.I_NAV] = 0 if nav is None else 1
+        self.estimate = np.zeros(7)  # the estimate seen at the last update: pos, quat
+        self.iv, self.fv, self.acts = iv, fv, acts
         self.args = (pk.N, pk.F, guidance._A, controller.kernel_params, controller._state,
-                     controller._out, rec._rec, acts)
+                     controller._out, rec._rec, acts, hp)
+        self._no_nav = (np.zeros(5), np.zeros(6), np.zeros(3))
         self.controller, self.monitor, self.recorder = controller, mon, rec
         # the two fields found by the layout above, checked against the bindings' own
         # (ncon and the four counts after it): else the per-update loop
         counts = np.ctypeslib.as_array((ctypes.c_int * 5).from_address(int(iv[lk.I_NCON])))
-        self.ok = (ctypes.c_double.from_address(int(iv[lk.I_TIME])).value == data.time
+        self.ok = (water_ok
+                   and ctypes.c_double.from_address(int(iv[lk.I_TIME])).value == data.time
                    and counts.tolist() == [data.ncon, data.ne, data.nf, data.nl, data.nefc])
 
     @staticmethod
     def covers(flight: Flight) -> Any:
-        """:mod:`auvsim.loop_kernel` where it covers ``flight`` (every stage on its twin,
-        no navigation estimate, no thruster fault, no water the monitor must be given
-        from Python), else None (the per-update loop)."""
-        if flight.navigation is not None or (
-                flight.disturbance is not None and flight.disturbance.fault is not None):
-            return None
+        """:mod:`auvsim.loop_kernel` where it covers ``flight`` (every stage on its twin;
+        the water the monitor is given only a uniform profile's turbulence, checked when
+        the loop is packed), else None (the per-update loop)."""
         from auvsim import hydro_kernel, loop_kernel
 
         v, mon = flight.vehicle, flight.monitor
         if not (loop_kernel.AVAILABLE and v.hydro.compiled and hydro_kernel.AVAILABLE
-                and mon._kernel is not None and not mon._kernel.given_water
+                and mon._kernel is not None
                 and flight.guidance._A is not None and v.controller._kernel is not None
                 and flight.recorder._rec is not None
                 and len(flight.world.thruster_actuators) == 8):
             return None
         return loop_kernel
+
+    def seen(self, data: mujoco.MjData) -> VehicleState:
+        """The state guidance and control saw at the compiled loop's last update: the
+        truth, or with a navigation estimate the estimate it took
+        (:meth:`NavigationEstimate.seen`)."""
+        qa, da = self.flight.world.qpos_adr, self.flight.world.dof_adr
+        state = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7], data.qvel[da : da + 6])
+        if self.nav is None:
+            return state
+        e = self.estimate
+        return VehicleState(position=e[0:3].copy(), quaternion=e[3:7].copy(),
+                            velocity=state.velocity, angular_velocity=state.angular_velocity)
 
     def ready(self, data: mujoco.MjData) -> bool:
         """Whether the twins are bound to ``data`` now (the first update binds them)."""
@@ -627,7 +669,10 @@ class _FastLoop:
         fv[lk.F_SHOWN] = shown
         fv[lk.F_TNEXT] = math.nan if c._t_next is None else c._t_next
         fv[lk.F_TOUT] = c._t_out
-        ret = int(lk.run(iv, fv, *self.args))
+        nav = self.nav
+        ret = int(lk.run(iv, fv, *self.args, *(
+            (nav.params, nav.state, nav.normals) if nav is not None else self._no_nav),
+            self.estimate))
         c._t_next = None if fv[lk.F_TNEXT] != fv[lk.F_TNEXT] else float(fv[lk.F_TNEXT])
         c._t_out = float(fv[lk.F_TOUT])
         if iv[lk.I_SAMPLES]:
@@ -652,7 +697,7 @@ def fly(flight: Flight, *, quiet: bool = True,
     qa, da = flight.world.qpos_adr, flight.world.dof_adr
     acts = np.asarray(flight.world.thruster_actuators, dtype=int)
     nav = flight.navigation
-    fault = None if flight.disturbance is None else flight.disturbance.fault
+    fault = _fault_of(flight)
     dt = flight.rates.timestep
     n_ctrl, n_rec = flight.rates.control_steps, flight.rates.record_steps
     control_dt = flight.rates.control_dt
@@ -673,6 +718,8 @@ def fly(flight: Flight, *, quiet: bool = True,
     fast = None if fast_k is None else _FastLoop(flight, fast_k)
     if fast is not None and not fast.ok:
         fast = None
+    if fast is not None and quiet:  # no bar to move: back to Python less often
+        fast.fv[fast_k.F_EVERY] = QUIET_PROGRESS_S
     phase, code, stop = 0, 0, None
     try:
         while True:
@@ -686,9 +733,12 @@ def fly(flight: Flight, *, quiet: bool = True,
                 step, updates, code = int(iv[fast_k.I_STEP]), int(iv[fast_k.I_UPDATES]), int(
                     iv[fast_k.I_CODE])
                 phase = 0
+                if ret == fast_k.RET_NAV:  # the next block of normals, then on
+                    assert nav is not None
+                    nav.refill()
+                    continue
                 if ret == fast_k.RET_GUIDANCE:
-                    state = VehicleState.from_qpos_qvel(data.qpos[qa : qa + 7],
-                                                        data.qvel[da : da + 6])
+                    state = fast.seen(data)
                     g = guidance._compiled_output(code, data.time, state.position)
                     phase = 2
                 elif updates > before:

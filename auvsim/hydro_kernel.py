@@ -40,7 +40,7 @@ try:  # numba is a dependency; the Python path stays the reference without it
 except ImportError:  # pragma: no cover - numba is installed with the project
     AVAILABLE = False
 
-__all__ = ["AVAILABLE", "Binding", "active", "forces", "pack"]
+__all__ = ["AVAILABLE", "Binding", "active", "forces", "pack", "water"]
 
 # parameter vector layout (float64): fixed part, then the table and the turbulence rows
 _DL, _DQ, _COB, _BUOY, _HALF_H, _SURF, _NETW, _K, _TCOLS = 0, 6, 12, 15, 16, 17, 18, 19, 22
@@ -147,19 +147,11 @@ if AVAILABLE:
         return 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
 
     @njit(cache=True, error_model="numpy")
-    def forces(P: np.ndarray, q: np.ndarray, v: np.ndarray, act: np.ndarray,
-               xb: np.ndarray, xf: np.ndarray, t: float,
-               out: np.ndarray) -> None:  # pragma: no cover - compiled
-        """The six generalized forces of :meth:`auvsim.hydro.Hydrodynamics._generalized`
-        (added mass on, Coriolis off) into ``out``; ``xb + xf`` is the outside push."""
-        z, w, x, y, zq = q[2], q[3], q[4], q[5], q[6]
-        vx, vy, vz, p, qr, r = v[0], v[1], v[2], v[3], v[4], v[5]
-        xx, yy, zz = x * x, y * y, zq * zq
-        xy, xz, yz = x * y, x * zq, y * zq
-        wx, wy, wz = w * x, w * y, w * zq
-        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    def water(P: np.ndarray, z: float,
+              t: float) -> tuple[float, float, float]:  # pragma: no cover - compiled
+        """The water velocity at height ``z`` and time ``t`` (world, m/s):
+        :meth:`CurrentField.velocity_xyz` or :meth:`TurbulentCurrent.velocity_xyz`, the
+        same arithmetic."""
         cvx, cvy, cvz = P[_CV], P[_CV + 1], P[_CV + 2]
         mode = P[_MODE]
         if mode == MODE_TURBULENT:
@@ -184,6 +176,23 @@ if AVAILABLE:
         elif mode == MODE_PROFILE:
             f = _factor(P, z)
             cvx, cvy, cvz = f * cvx, f * cvy, f * cvz
+        return cvx, cvy, cvz
+
+    @njit(cache=True, error_model="numpy")
+    def forces(P: np.ndarray, q: np.ndarray, v: np.ndarray, act: np.ndarray,
+               xb: np.ndarray, xf: np.ndarray, t: float,
+               out: np.ndarray) -> None:  # pragma: no cover - compiled
+        """The six generalized forces of :meth:`auvsim.hydro.Hydrodynamics._generalized`
+        (added mass on, Coriolis off) into ``out``; ``xb + xf`` is the outside push."""
+        z, w, x, y, zq = q[2], q[3], q[4], q[5], q[6]
+        vx, vy, vz, p, qr, r = v[0], v[1], v[2], v[3], v[4], v[5]
+        xx, yy, zz = x * x, y * y, zq * zq
+        xy, xz, yz = x * y, x * zq, y * zq
+        wx, wy, wz = w * x, w * y, w * zq
+        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        cvx, cvy, cvz = water(P, z, t)
         ux, uy, uz = vx - cvx, vy - cvy, vz - cvz
         u = r00 * ux + r10 * uy + r20 * uz
         sv = r01 * ux + r11 * uy + r21 * uz
@@ -252,7 +261,7 @@ if AVAILABLE:
     _i64 = _pointer(types.int64)
 
 else:  # pragma: no cover
-    forces = None
+    forces = water = None
 
 
 if AVAILABLE:

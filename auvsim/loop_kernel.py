@@ -7,11 +7,17 @@ compiled twins the flight already holds, in the same order:
 - kinematics and collision (``mj_kinematics``/``mj_collision`` through their C symbols
   in ``libmujoco``, as :mod:`auvsim.monitor_kernel` calls ``mj_geomDistance``);
 - the monitor's observe + check (:func:`auvsim.monitor_kernel.observe`);
+- with a turbulent current of a uniform profile, the water at the thruster sites that
+  the monitor is given (:func:`auvsim.hydro_kernel.water`, as
+  :meth:`~auvsim.disturbances.TurbulentCurrent.velocity_at`);
+- with a navigation estimate, the state guidance and control see
+  (:meth:`~auvsim.disturbances.NavigationEstimate.seen`, from the estimate's own arrays
+  and block of normals);
 - the guidance step (:func:`auvsim.guidance_kernel.step`, with the heading of
   ``VehicleState.yaw`` and the hold's speed as :meth:`~auvsim.guidance.Guidance.update`
   computes them);
 - the controller's hold and sample (:func:`auvsim.control.kernel.update`) and the
-  actuator write;
+  actuator write (with a thruster fault, :meth:`~auvsim.disturbances.ThrusterFault.apply`);
 - the trajectory row (:func:`auvsim.monitor_kernel.record`, and the reference's
   ``pos_ref``);
 - the physics steps to the next grid point (``mj_step`` through its C symbol, each armed
@@ -22,8 +28,9 @@ where the Python loop can finish that one event with its own code and go on (mod
 :mod:`auvsim.flight`, ``_FastLoop``): a monitor code (a contact at the update, a
 negative clearance, a stop), a guidance code (the counters, a mode change, the
 capability check), the guidance done or stalled, a row that needs Python (the arrays
-full, the clearance of every obstacle), a contact after a physics step, and each
-second of mission (the progress bar and the wall-clock limit). So every flight is the
+full, the clearance of every obstacle), a contact after a physics step, the estimate's
+normals used up, and every ``fv[F_EVERY]`` s of mission (the progress bar and the
+wall-clock limit). So every flight is the
 same bits as the per-update loop. ``nogil``: flights in threads run it in parallel.
 """
 
@@ -45,25 +52,30 @@ try:  # numba is a dependency; the per-update loop stays the reference without i
     from auvsim import guidance_kernel, monitor_kernel
     from auvsim.control import kernel as control_kernel
     from auvsim.hydro_kernel import _f64, _i64, _pointer
+    from auvsim.hydro_kernel import water as _water
 
     AVAILABLE = bool(monitor_kernel.AVAILABLE and control_kernel.AVAILABLE)
 except ImportError:  # pragma: no cover - numba is installed with the project
     AVAILABLE = False
 
 __all__ = ["AVAILABLE", "RET_CLEAR", "RET_CONTACT", "RET_GUIDANCE", "RET_MONITOR",
-           "RET_PROGRESS", "RET_RECORD", "run"]
+           "RET_NAV", "RET_PROGRESS", "RET_RECORD", "run"]
 
 # return codes: where the Python loop takes over (auvsim.flight._FastLoop)
-RET_PROGRESS, RET_MONITOR, RET_GUIDANCE, RET_RECORD, RET_CLEAR, RET_CONTACT = range(1, 7)
+RET_PROGRESS, RET_MONITOR, RET_GUIDANCE, RET_RECORD, RET_CLEAR, RET_CONTACT, RET_NAV = range(
+    1, 8)
 
 # int vector iv (run's first argument)
 (I_MODEL, I_DATA, I_TIME, I_NCON, I_QPOS, I_QVEL, I_CTRL, I_ARMED, I_HTIME, I_STEP,
  I_NCTRL, I_NREC, I_MODE, I_UPDATES, I_ROW, I_CODE, I_SAMPLES, I_NEXT, I_GS, I_HAS_G,
- I_NACT, I_NU) = range(22)
-NI = 22
+ I_NACT, I_NU, I_NAV, I_WATER, I_FAULT) = range(25)
+NI = 25
 # float vector fv
-F_CDT, F_SHOWN, F_TNEXT, F_TOUT, F_PERIOD, F_STALL = range(6)
-NF = 6
+F_CDT, F_SHOWN, F_TNEXT, F_TOUT, F_PERIOD, F_STALL, F_FSCALE, F_FSTART, F_EVERY = range(9)
+NF = 9
+# the navigation estimate's arrays (auvsim.disturbances.NavigationEstimate)
+_NP_SIGMA, _NP_RATE, _NP_DRIFT, _NP_HEADING, _NP_T0 = range(5)
+_NS_NEXT, _NS_FIX, _NS_HAS_T, _NS_T_LAST, _NS_EX, _NS_EY = range(6)
 
 _HOLD = 1.0  # GuidanceMode.HOLD
 _DONE = 2  # GuidanceMode.DONE
@@ -111,11 +123,43 @@ if AVAILABLE:
     _G_MODE, _G_NSTATE = guidance_kernel.S_MODE, guidance_kernel.NSTATE
 
     @njit(cache=True, nogil=True, error_model="numpy")
+    def _seen(nP: np.ndarray, nS: np.ndarray, nZ: np.ndarray, t: float, pos: np.ndarray,
+              quat: np.ndarray, yaw0: float, pe: np.ndarray,
+              qe: np.ndarray) -> None:  # pragma: no cover - compiled
+        """:meth:`auvsim.disturbances.NavigationEstimate.seen` of the true ``pos`` and
+        ``quat`` (heading ``yaw0``, as ``quat_to_yaw`` gives it) into ``pe``, ``qe``: the
+        same normals and state, the same arithmetic."""
+        k = int(nS[_NS_NEXT])
+        nx, ny, nh = nZ[k], nZ[k + 1], nZ[k + 2]
+        ex, ey = nS[_NS_EX], nS[_NS_EY]
+        j = math.floor((t - nP[_NP_T0]) * nP[_NP_RATE] + 1e-9)
+        if j > nS[_NS_FIX]:
+            nS[_NS_FIX] = j
+            ex, ey = nP[_NP_SIGMA] * nx, nP[_NP_SIGMA] * ny
+        elif nS[_NS_HAS_T] != 0.0 and t > nS[_NS_T_LAST]:
+            w = nP[_NP_DRIFT] * math.sqrt(t - nS[_NS_T_LAST])
+            ex += w * nx
+            ey += w * ny
+        nS[_NS_NEXT], nS[_NS_HAS_T], nS[_NS_T_LAST] = k + 3, 1.0, t
+        nS[_NS_EX], nS[_NS_EY] = ex, ey
+        pe[0], pe[1], pe[2] = pos[0] + ex, pos[1] + ey, pos[2]
+        delta = (yaw0 + nP[_NP_HEADING] * nh) - yaw0  # auvsim.disturbances.yawed
+        c, s = math.cos(0.5 * delta), math.sin(0.5 * delta)
+        w0, x0, y0, z0 = quat[0], quat[1], quat[2], quat[3]
+        qe[0], qe[1] = c * w0 - s * z0, c * x0 - s * y0
+        qe[2], qe[3] = c * y0 + s * x0, c * z0 + s * w0
+
+    @njit(cache=True, nogil=True, error_model="numpy")
     def run(iv: np.ndarray, fv: np.ndarray, mN: np.ndarray, mF: np.ndarray, gA: np.ndarray,
             cP: np.ndarray, cS: np.ndarray, cO: np.ndarray, R: np.ndarray,
-            acts: np.ndarray) -> int:  # pragma: no cover - compiled
+            acts: np.ndarray, hP: np.ndarray, nP: np.ndarray, nS: np.ndarray,
+            nZ: np.ndarray, nE: np.ndarray) -> int:  # pragma: no cover - compiled
         """Fly from grid step ``iv[I_STEP]`` until the next ``RET_*`` event (module
-        docstring); the loop's counters stay in ``iv`` and ``fv``."""
+        docstring); the loop's counters stay in ``iv`` and ``fv``. ``hP``: the
+        hydrodynamics' parameters (the water the monitor is given, at ``iv[I_WATER]``
+        of ``mF`` when that is not -1); ``nP``, ``nS``, ``nZ``: the navigation estimate's
+        parameters, state and normals (with ``iv[I_NAV]``), ``nE`` the estimate seen
+        (position, quaternion); ``iv[I_FAULT]``: the faulty thruster (-1: none)."""
         m, d = iv[I_MODEL], iv[I_DATA]
         tm = carray(_f64(iv[I_TIME]), (1,))
         ncon = carray(_i32(iv[I_NCON]), (1,))
@@ -133,15 +177,24 @@ if AVAILABLE:
         v = np.empty(3)
         pref, vref = np.empty(3), np.empty(3)  # contiguous: the controller's own signature
         n_ctrl, n_rec = iv[I_NCTRL], iv[I_NREC]
+        nav, wat, fault = iv[I_NAV] != 0, iv[I_WATER], iv[I_FAULT]
+        pe, qe = nE[0:3], nE[3:7]
         step = iv[I_STEP]
         while True:
             at_ctrl = step % n_ctrl == 0
             at_rec = step % n_rec == 0
             if at_ctrl:
+                if nav and nS[_NS_NEXT] + 3.0 > nZ.shape[0]:
+                    iv[I_STEP] = step  # the next normals: NavigationEstimate.refill
+                    return RET_NAV
                 if step > 0:
                     _mj_kinematics(m, d)
                     _mj_collision(m, d)
                 t = tm[0]
+                if wat >= 0:  # TurbulentCurrent.velocity_at at each site: mean + turbulence
+                    wx, wy, wz = _water(hP, pos[2], t)
+                    for i in range(nact):
+                        mF[wat + 3 * i], mF[wat + 3 * i + 1], mF[wat + 3 * i + 2] = wx, wy, wz
                 code = _observe(mN, mF, t, fv[F_CDT] if step > 0 else 0.0, 1)
                 if code != 0 or ncon[0] != 0:
                     iv[I_STEP], iv[I_CODE] = step, code
@@ -153,7 +206,13 @@ if AVAILABLE:
                     vnorm = math.sqrt(np.dot(v, v))
                 _rotation(quat, Rm)
                 yaw = math.atan2(Rm[1, 0], Rm[0, 0])
-                gcode = _gstep(gA, t, pos, vnorm, yaw)
+                gp, gq = pos, quat
+                if nav:  # NavigationEstimate.seen: guidance and control see the estimate
+                    _seen(nP, nS, nZ, t, pos, quat, yaw, pe, qe)
+                    _rotation(qe, Rm)
+                    yaw = math.atan2(Rm[1, 0], Rm[0, 0])
+                    gp, gq = pe, qe
+                gcode = _gstep(gA, t, gp, vnorm, yaw)
                 mode = int(gA[o + 8])
                 iv[I_MODE], iv[I_HAS_G] = mode, 1
                 if gcode != 0 or mode == _DONE or gA[o + 15] >= fv[F_STALL]:
@@ -166,12 +225,14 @@ if AVAILABLE:
                     fv[F_TNEXT] = t_next if t_next > t else t + fv[F_PERIOD]
                     for i in range(3):
                         pref[i], vref[i] = gA[o + i], gA[o + 3 + i]
-                    _cupdate(cP, cS, cO, t, pos, quat, vel, omega, pref, vref, gA[o + 6],
+                    _cupdate(cP, cS, cO, t, gp, gq, vel, omega, pref, vref, gA[o + 6],
                              gA[o + 7])
                     fv[F_TOUT] = t
                     iv[I_SAMPLES] += 1
                 for i in range(nact):
                     ctrl[acts[i]] = cO[i]
+                if fault >= 0 and t >= fv[F_FSTART]:  # ThrusterFault.apply
+                    ctrl[acts[fault]] = cO[fault] * fv[F_FSCALE]
                 iv[I_UPDATES] += 1
             elif at_rec:
                 _mj_kinematics(m, d)
@@ -201,7 +262,7 @@ if AVAILABLE:
                 if ncon[0] != 0:
                     iv[I_STEP], iv[I_NEXT] = step, nxt
                     return RET_CONTACT
-            if tm[0] - fv[F_SHOWN] >= 1.0:
+            if tm[0] - fv[F_SHOWN] >= fv[F_EVERY]:
                 iv[I_STEP] = step
                 return RET_PROGRESS
 

@@ -251,3 +251,34 @@ def test_the_seen_state_is_the_estimate_with_the_heading_error_bit_for_bit():
     seen = nav_a.seen(9.0, Tagged(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
                                   np.zeros(3), "kept"))
     assert type(seen) is Tagged and seen.tag == "kept"
+
+
+def _estimates_three_at_a_time(seed, times, **kw):
+    """The estimate with three normals drawn at each call (the definition), for
+    comparison with the class's block draws."""
+    rng = np.random.default_rng(seed)
+    fix, t_last, ex, ey, out = -1, None, 0.0, 0.0, []
+    for t in times:
+        nx, ny, nh = rng.standard_normal(3).tolist()
+        j = math.floor((t - 0.0) * kw["rate_hz"] + 1e-9)
+        if j > fix:
+            fix, ex, ey = j, kw["sigma"] * nx, kw["sigma"] * ny
+        elif t_last is not None and t > t_last:
+            w = kw["drift"] * math.sqrt(t - t_last)
+            ex, ey = ex + w * nx, ey + w * ny
+        t_last = t
+        out.append((1.0 + ex, 2.0 + ey, -3.0, 0.5 + kw["heading_sigma_rad"] * nh))
+    return out
+
+
+def test_the_block_draws_are_the_three_at_a_time_draws_across_refills():
+    kw = dict(sigma=0.3, rate_hz=1.0, drift=0.01, heading_sigma_rad=0.02)
+    times = [k * 0.04 for k in range(2 * NavigationEstimate.BLOCK + 7)]
+    times[100] = times[99]  # a repeated time: no drift step, the normals still taken
+    nav = NavigationEstimate(np.random.default_rng(11), **kw)
+    got = []
+    for t in times:
+        p, _, yaw = nav.estimate(t, [1.0, 2.0, -3.0], [0.0, 0.0, 0.0], 0.5)
+        got.append((*p.tolist(), yaw))
+    assert got == _estimates_three_at_a_time(11, times, **kw)
+    assert nav.state[nav.S_NEXT] == 3 * 7  # two blocks used up, seven calls into a third
