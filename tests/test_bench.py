@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import statistics
 import sys
 import types
 
@@ -135,14 +136,19 @@ def test_sim_render_and_scale_figures(quick) -> None:
     assert sorted(int(k) for k in walls) == sorted({1, n})
     assert sim["batch_steps"] * 0.01 == pytest.approx(sim["batch_runs"] * sim["batch_mission_s"],
                                                       abs=0.05 * sim["batch_runs"])
-    w = walls[str(n)]
-    assert sim["batch_over_bare_per_core"] == pytest.approx(
-        sim["batch_steps"] / w / n / sim["bare_steps_per_s"])
-    assert sim["batch_real_time_factor"] == pytest.approx(
-        sim["batch_steps"] * 0.01 / w, rel=0.01)
-    assert sim["batch_over_bare_threaded"] == pytest.approx(
-        sim["batch_over_bare_per_core"] * sim["bare_steps_per_s"]
-        / sim["bare_threaded_steps_per_s"])
+    # each repeat against its own bare rates; the figures are the repeats' medians
+    reps = sim["batch_repeats"]
+    for r in reps:
+        w = r["wall_s"][str(n)]
+        assert r["over_bare_per_core"] == pytest.approx(
+            sim["batch_steps"] / w / n / r["bare_steps_per_s"])
+        assert r["over_bare_threaded"] == pytest.approx(
+            sim["batch_steps"] / w / n / r["bare_threaded_steps_per_s"])
+        assert r["real_time_factor"] == pytest.approx(sim["batch_steps"] * 0.01 / w, rel=0.01)
+    for key, rkey in (("batch_over_bare_per_core", "over_bare_per_core"),
+                      ("batch_over_bare_threaded", "over_bare_threaded"),
+                      ("batch_real_time_factor", "real_time_factor")):
+        assert sim[key] == statistics.median(r[rkey] for r in reps)
     for row in suites["render"].get("data", {}).get("rows", []):
         assert row["pipeline_frames_fps"] > 0 and row["bare_same_flags_fps"] > 0
         assert row["video_frames"] >= 2

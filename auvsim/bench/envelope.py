@@ -32,7 +32,7 @@ from auvsim.bench.common import BenchContext, SuiteResult, Table, require
 from auvsim.bench.sim import group_a_plan
 
 NAME = "envelope"
-RUNS = 4  # per worker count
+RUNS = 12  # per worker count: enough that a worker's one-off start is a small share
 QUICK_RUNS = 2
 QUICK_TIME_LIMIT = 10.0  # s of mission time per run in --quick
 TARGET_RUNS = 200  # DESIGN.md §10's default --runs

@@ -15,12 +15,15 @@ call), so the timed flight measures the loop, not the one-off load
 (``scripts/kernel_cost.py`` measures that). Then the batch (:mod:`auvsim.batch`):
 :data:`BATCH_RUNS` runs of group-a, each :data:`BATCH_MISSION_S` s of mission in its own
 uniform current, flown once on one thread and once on one thread per core
-(``batch_threads``); ``batch_over_bare_per_core`` is the batch's physics steps per second
-per thread over the bare ``mj_step`` rate, ``batch_real_time_factor`` its mission seconds
-per wall second, and ``batch_speedup`` the threads' wall over one thread's. What bounds
-it: bare ``mj_step`` on as many threads at once (``mj_step(..., nstep)`` lets go of
-Python's lock), per thread (``bare_threaded_steps_per_s``); ``batch_over_bare_threaded``
-sets the batch against that.
+(``batch_threads``), :data:`BATCH_REPEATS` times. Each repeat is set against bare
+``mj_step`` measured just before it, on one thread and on as many threads at once
+(``mj_step(..., nstep)`` lets go of Python's lock): the machine's load moves the bare rate
+by tens of percent within a minute, so a ratio is only fair against its neighbour.
+``batch_over_bare_per_core`` is the median over the repeats of the batch's physics steps
+per second per thread over the one-thread bare rate, ``batch_real_time_factor`` of its
+mission seconds per wall second, ``batch_speedup`` of one thread's wall over the
+threads'; ``batch_over_bare_threaded`` sets the batch against bare ``mj_step`` on the
+same number of threads at once (``bare_threaded_steps_per_s``), what bounds it.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ BARE_STEPS_MAX = 60000
 BARE_REPEATS = 3
 BATCH_RUNS = 4
 BATCH_MISSION_S = 150.0
+BATCH_REPEATS = 3  # the batch figures are medians over repeats, each with its own bare
 BATCH_CURRENTS = ((0.0, 0.0, 0.0), (0.15, 0.0, 0.0), (0.0, -0.15, 0.0), (-0.1, 0.1, 0.0))
 
 
@@ -186,38 +190,68 @@ def run(ctx: BenchContext) -> SuiteResult:
 
 def _batch(ctx: BenchContext, scenario: Any, plan: Any, bare: float, model: Any,
            bare_steps: int) -> tuple[dict[str, Any], Table]:
-    """The batch of runs on one thread, then on one per core (module docstring)."""
+    """The batch of runs on one thread, then on one per core, :data:`BATCH_REPEATS` times,
+    each repeat set against bare ``mj_step`` on one thread and on as many at once measured
+    right before it (module docstring); the figures are the repeats' medians."""
     from auvsim.batch import default_threads, fly_batch
     from auvsim.flight import assemble
 
     threads = default_threads()
     seconds = 20.0 if ctx.quick else BATCH_MISSION_S
-    walls: dict[int, float] = {}
+    repeats = 1 if ctx.quick else BATCH_REPEATS
     steps = 0
     mission = 0.0
-    for n in sorted({1, threads}):
-        flights = [assemble(scenario, plan, time_limit=seconds, current=c,
-                            compiled_hydrodynamics=True)
-                   for c in BATCH_CURRENTS[:BATCH_RUNS]]
-        ctx.log(f"sim: batch of {len(flights)} runs on {n} thread(s)")
-        t0 = time.perf_counter()
-        logs = fly_batch(flights, threads=n)
-        walls[n] = time.perf_counter() - t0
-        steps = sum(log.steps for log in logs)
-        mission = sum(log.t_end for log in logs)
+    reps: list[dict[str, Any]] = []
+    for _ in range(repeats):
+        one = bare_steps_per_s(model, bare_steps, repeats=1)
+        threaded = bare_threaded_steps_per_s(model, bare_steps, threads, repeats=1)
+        walls: dict[str, float] = {}
+        for n in sorted({1, threads}):
+            flights = [assemble(scenario, plan, time_limit=seconds, current=c,
+                                compiled_hydrodynamics=True)
+                       for c in BATCH_CURRENTS[:BATCH_RUNS]]
+            ctx.log(f"sim: batch of {len(flights)} runs on {n} thread(s)")
+            t0 = time.perf_counter()
+            logs = fly_batch(flights, threads=n)
+            walls[str(n)] = time.perf_counter() - t0
+            steps = sum(log.steps for log in logs)
+            mission = sum(log.t_end for log in logs)
+        w = walls[str(threads)]
+        reps.append({"wall_s": walls, "bare_steps_per_s": one,
+                     "bare_threaded_steps_per_s": threaded,
+                     "over_bare_per_core": steps / w / threads / one,
+                     "over_bare_threaded": steps / w / threads / threaded,
+                     "real_time_factor": mission / w, "speedup": walls["1"] / w})
     t = Table(f"Batch: {BATCH_RUNS} runs of group-a ({seconds:g} s each, uniform currents) "
-              "in threads", ["threads", "wall s", "steps/s", "steps/s per thread",
-                             "per thread / bare mj_step", "real-time factor"])
-    for n, w in walls.items():
-        t.add(n, w, steps / w, steps / w / n, steps / w / n / bare, mission / w)
-    w = walls[threads]
-    threaded = bare_threaded_steps_per_s(model, bare_steps, threads)
-    t.add(f"(reference) bare mj_step, {threads} threads at once", "-", threaded * threads,
-          threaded, threaded / bare, "-")
+              f"in threads, {repeats} repeat(s), each against bare mj_step measured just "
+              "before it", ["repeat", "threads", "wall s", "steps/s per thread",
+                            "bare mj_step steps/s (1 thread)", "per thread / bare mj_step",
+                            "bare mj_step per thread, all threads at once",
+                            "per thread / bare at once", "real-time factor"])
+    for i, r in enumerate(reps):
+        for n in sorted({1, threads}):
+            w = r["wall_s"][str(n)]
+            t.add(i + 1, n, w, steps / w / n, r["bare_steps_per_s"],
+                  steps / w / n / r["bare_steps_per_s"],
+                  r["bare_threaded_steps_per_s"] if n == threads else "-",
+                  steps / w / n / r["bare_threaded_steps_per_s"] if n == threads else "-",
+                  mission / w)
+    med = {k: median([r[k] for r in reps]) for k in (
+        "over_bare_per_core", "over_bare_threaded", "real_time_factor", "speedup",
+        "bare_steps_per_s", "bare_threaded_steps_per_s")}
+    t.notes.append(
+        f"Medians over the repeats: {med['over_bare_per_core']:.4f} of bare per thread "
+        f"({threads} threads), {med['over_bare_threaded']:.4f} of bare run on "
+        f"{threads} threads at once, {med['real_time_factor']:.1f}x real time, "
+        f"{med['speedup']:.3f}x one thread.")
     data = {"batch_threads": threads, "batch_runs": BATCH_RUNS, "batch_mission_s": seconds,
-            "batch_steps": steps, "batch_wall_s": {str(k): v for k, v in walls.items()},
-            "batch_over_bare_per_core": steps / w / threads / bare,
-            "batch_real_time_factor": mission / w,
-            "batch_speedup": walls[1] / w, "bare_threaded_steps_per_s": threaded,
-            "batch_over_bare_threaded": steps / w / threads / threaded}
+            "batch_steps": steps, "batch_repeats": reps,
+            "batch_wall_s": {n: median([r["wall_s"][n] for r in reps])
+                             for n in reps[0]["wall_s"]},
+            "batch_bare_steps_per_s": med["bare_steps_per_s"],
+            "batch_over_bare_per_core": med["over_bare_per_core"],
+            "batch_real_time_factor": med["real_time_factor"],
+            "batch_speedup": med["speedup"],
+            "bare_threaded_steps_per_s": med["bare_threaded_steps_per_s"],
+            "batch_over_bare_threaded": med["over_bare_threaded"]}
     return data, t
