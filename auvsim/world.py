@@ -31,8 +31,13 @@ twice. The blue-water look is the ``<visual>`` fog and haze (turn on
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import io
 import math
+import pickle
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -83,12 +88,15 @@ SENSORS = {
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """A compiled farm world and the named ids of everything the simulator touches."""
+    """A compiled farm world and the named ids of everything the simulator touches.
+
+    ``xml`` and ``assets`` are the MJCF the model is compiled from (``assets``: the files
+    it names, for ``MjModel.from_xml_string(xml, assets)``)."""
 
     scenario: Scenario
     model: mujoco.MjModel
-    root: mjcf.RootElement
     xml: str
+    assets: dict[str, bytes]
     vehicle_body: int  # rigid body with the vehicle's mass, geoms and sites
     vehicle_root_body: int  # the attachment frame that carries the free joint
     vehicle_joint: int
@@ -443,6 +451,66 @@ def build_world(
     wps = _as_points([] if waypoints is None else waypoints, "waypoints")
     insp = _inspection_positions(scenario, inspection_points)
     start, yaw = start_pose(scenario, wps, vehicle_start)
+    key = hashlib.sha256(pickle.dumps((scenario, wps, insp, float(timestep)))).digest()
+    with _TEMPLATES_LOCK:
+        template = _TEMPLATES.get(key)
+        if template is not None:
+            _TEMPLATES.move_to_end(key)
+    if template is not None:
+        return _moved(template, start, yaw)
+    world = _build(scenario, wps, insp, float(timestep), start, yaw)
+    with _TEMPLATES_LOCK:
+        _TEMPLATES[key] = world
+        while len(_TEMPLATES) > TEMPLATES_KEPT:
+            _TEMPLATES.popitem(last=False)
+    return world
+
+
+# the last worlds built (by their inputs but the start) in this process: the template of
+# the next world that differs from one of them only in where the vehicle starts
+TEMPLATES_KEPT = 4
+_TEMPLATES: OrderedDict[bytes, World] = OrderedDict()
+_TEMPLATES_LOCK = threading.Lock()
+
+
+def _moved(template: World, start: np.ndarray, yaw: float) -> World:
+    """``template`` with the vehicle starting at ``start``, heading ``yaw``: its MJCF text
+    with the vehicle frame's ``pos``/``quat`` and the start keyframe's ``qpos`` written
+    as dm_control writes them (:func:`_mjcf_numbers`), compiled. The text is the one
+    :func:`_build` writes for that start, character for character (tested), without
+    building the element tree again, so the model is the same."""
+    quat = _yaw_quat(yaw)
+    qpos0 = [float(c) for c in start] + quat
+    xml = template.xml
+    for old, new in zip(_start_attributes(template.start_qpos),
+                        _start_attributes(np.array(qpos0)), strict=True):
+        if xml.count(old) != 1:
+            raise RuntimeError(f"the world template does not hold {old!r} once")
+        xml = xml.replace(old, new)
+    model = mujoco.MjModel.from_xml_string(xml, template.assets)
+    apply_added_mass(model)
+    return dataclasses.replace(template, model=model, start_qpos=np.array(qpos0),
+                               start_yaw=yaw, xml=xml)
+
+
+def _mjcf_numbers(values: Sequence[float] | np.ndarray) -> str:
+    """Numbers as dm_control.mjcf writes an array attribute (``%.17g``, space-separated:
+    enough digits to parse back to the same doubles)."""
+    return " ".join("%.17g" % float(v) for v in values)  # noqa: UP031 - mjcf's own format
+
+
+def _start_attributes(qpos0: np.ndarray) -> tuple[str, str]:
+    """The two places the start is written in a world's MJCF: the vehicle frame and the
+    start keyframe."""
+    pos, quat = qpos0[:3], qpos0[3:7]
+    return (f'<body pos="{_mjcf_numbers(pos)}" quat="{_mjcf_numbers(quat)}" '
+            f'name="{VEHICLE_PREFIX}">',
+            f'<key name="start" qpos="{_mjcf_numbers(qpos0)}"')
+
+
+def _build(scenario: Scenario, wps: np.ndarray, insp: np.ndarray, timestep: float,
+           start: np.ndarray, yaw: float) -> World:
+    """:func:`build_world` from its checked inputs, with dm_control."""
     look_at, labels = inspection_targets(scenario, insp)
     ws = scenario.workspace
 
@@ -527,8 +595,8 @@ def build_world(
     return World(
         scenario=scenario,
         model=model,
-        root=root,
         xml=xml,
+        assets=root.get_assets(),
         vehicle_body=names.body,
         vehicle_root_body=int(model.jnt_bodyid[names.joint]),
         vehicle_joint=names.joint,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -88,7 +89,7 @@ def test_only_vehicle_obstacle_pairs_can_collide(group_a: World) -> None:
 
 def test_cages_and_seabed_cannot_touch_even_when_they_overlap(group_a: World) -> None:
     """By construction: overlap two cages and sink one into the seabed -> no contact."""
-    m = mujoco.MjModel.from_xml_string(group_a.xml, group_a.root.get_assets())
+    m = mujoco.MjModel.from_xml_string(group_a.xml, group_a.assets)
     c1, c2 = group_a.cage_geoms["cage_1"], group_a.cage_geoms["cage_2"]
     m.geom_pos[c2] = m.geom_pos[c1] + [3.0, 0.0, 0.0]
     m.geom_pos[c1, 2] = group_a.scenario.workspace.seabed_z + 2.0
@@ -224,3 +225,47 @@ def test_bad_plan_geometry_is_a_user_error() -> None:
         build_world(s, timestep=0.0)
     with pytest.raises(ValueError, match="vehicle_start"):
         build_world(s, vehicle_start=[1.0, 2.0])
+
+
+def _mjb(model: mujoco.MjModel) -> bytes:
+    buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    return buf.tobytes()
+
+
+def test_a_world_moved_to_another_start_is_the_fresh_build_byte_for_byte(monkeypatch) -> None:
+    """The second world of the same inputs but the start comes from the first's MJCF
+    text with the start rewritten: the same text as a fresh build, the same compiled
+    model (mj_saveModel bytes), ids and start."""
+    from auvsim import world as wm
+
+    s = load_scenario("group-a")
+    wps = np.array([s.start, [12.0, 5.0, -12.0], [10.0, 25.0, -20.0], s.start])
+    starts = [[10.123456789012345, 3.3, -19.7, 0.7], [12.5, -0.25, -4.9, -2.9],
+              [-0.0, 1e-300, -5.0], None]
+    built: list[World] = []  # the worlds built with dm_control
+    build = wm._build
+
+    def counted(*args: Any) -> World:
+        built.append(build(*args))
+        return built[-1]
+
+    monkeypatch.setattr(wm, "_build", counted)
+    for start in starts:
+        monkeypatch.setattr(wm, "_TEMPLATES", wm.OrderedDict())
+        template = build_world(s, waypoints=wps, timestep=0.01, vehicle_start=[0.0, 0.0, -5.0])
+        moved = build_world(s, waypoints=wps, timestep=0.01, vehicle_start=start)
+        monkeypatch.setattr(wm, "_TEMPLATES", wm.OrderedDict())  # the next: built afresh
+        fresh = build_world(s, waypoints=wps, timestep=0.01, vehicle_start=start)
+        assert [w is template for w in built[-2:]] == [True, False] and built[-1] is fresh
+        assert moved.model is not template.model
+        assert moved.xml == fresh.xml and moved.xml != template.xml
+        assert _mjb(moved.model) == _mjb(fresh.model)
+        assert moved.start_qpos.tobytes() == fresh.start_qpos.tobytes()
+        assert moved.start_yaw == fresh.start_yaw
+        assert (moved.hull_geoms, moved.cage_geoms, moved.thruster_actuators, moved.sites) == (
+            fresh.hull_geoms, fresh.cage_geoms, fresh.thruster_actuators, fresh.sites)
+    # another timestep (or plan, or scenario) is another template
+    n = len(built)
+    other = build_world(s, waypoints=wps, timestep=0.005, vehicle_start=[0.0, 0.0, -5.0])
+    assert len(built) == n + 1 and other.model.opt.timestep == 0.005
