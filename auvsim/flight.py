@@ -602,16 +602,25 @@ class _FastLoop:
             fv[lk.F_FSCALE], fv[lk.F_FSTART] = fault.scale, fault.t_start
         pk = mon._kernel
         hp = binding.params if binding is not None else np.zeros(1)
-        iv[lk.I_WATER] = -1
-        water_ok = True
-        if pk.given_water:  # the turbulence of a uniform profile: the kernel's own water
-            from auvsim.hydro_kernel import _MODE, _PROF, MODE_TURBULENT
-            from auvsim.monitor_kernel import _O_WATER
+        # the water of the turbulence of a uniform profile: the hydrodynamics' parameters
+        # hold it (mean velocity and turbulence rows) for the monitor and the guidance
+        from auvsim import guidance_kernel, hydro_kernel
+        from auvsim.monitor_kernel import _O_WATER
 
-            water_ok = bool(binding is not None and hp[_MODE] == MODE_TURBULENT
-                            and hp[_PROF] == 0.0 and isinstance(mon.current, TurbulentCurrent)
-                            and mon.current.profile == "uniform")
-            iv[lk.I_WATER] = int(pk.F[_O_WATER])
+        def turbulent_uniform(c: Any) -> bool:
+            return bool(binding is not None and c is hydro.current
+                        and isinstance(c, TurbulentCurrent) and c.profile == "uniform"
+                        and hp[hydro_kernel._MODE] == hydro_kernel.MODE_TURBULENT
+                        and hp[hydro_kernel._PROF] == 0.0)
+
+        iv[lk.I_WATER] = int(pk.F[_O_WATER]) if pk.given_water else -1
+        water_ok = not pk.given_water or turbulent_uniform(mon.current)
+        # the capability check once a second in that water, where it passes
+        cap = guidance_kernel.pack_capability(guidance.profile)
+        check = cap is not None and turbulent_uniform(guidance.current)
+        iv[lk.I_CHECK] = 1 if check else 0
+        self.capability = cap if cap is not None and check else np.zeros(1)
+        self.guidance = guidance
         self.nav = nav
         iv[lk.I_NAV] = 0 if nav is None else 1
         self.estimate = np.zeros(7)  # the estimate seen at the last update: pos, quat
@@ -670,9 +679,10 @@ class _FastLoop:
         fv[lk.F_TNEXT] = math.nan if c._t_next is None else c._t_next
         fv[lk.F_TOUT] = c._t_out
         nav = self.nav
+        iv[lk.I_FAILING] = 0 if self.guidance._failing_since is None else 1
         ret = int(lk.run(iv, fv, *self.args, *(
             (nav.params, nav.state, nav.normals) if nav is not None else self._no_nav),
-            self.estimate))
+            self.estimate, self.capability))
         c._t_next = None if fv[lk.F_TNEXT] != fv[lk.F_TNEXT] else float(fv[lk.F_TNEXT])
         c._t_out = float(fv[lk.F_TOUT])
         if iv[lk.I_SAMPLES]:

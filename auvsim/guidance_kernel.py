@@ -31,7 +31,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["CODE_BACKWARDS", "CODE_CHECK", "CODE_INSPECTED", "CODE_MODE", "CODE_NONFINITE",
-           "CODE_REACHED", "CODE_SHAPE", "NSTATE", "OUT", "pack", "reset", "state_offset", "step"]
+           "CODE_REACHED", "CODE_SHAPE", "NSTATE", "OUT", "capable", "pack", "pack_capability",
+           "reset", "state_offset", "step", "usage_along"]
 
 # fixed header of the array (float64): counts, offsets, settings
 (_NLIVE, _NSEG, _LENGTH, _LOOK, _CREEP, _TOL, _TURN, _YAWRATE, _YAWTOL, _HOLDT, _STALLD,
@@ -427,3 +428,73 @@ def step(A: np.ndarray, t: float, position: np.ndarray, vnorm: float,
     A[o + 13], A[o + 14] = reached, inspected
     A[o + 15] = 0.0 if mode == 2.0 else t - A[S + S_PROGT]
     return code
+
+
+# ---------------------------------------------------------------------------------------
+# the capability check of a time-varying current (Guidance._check_capability)
+
+# capability vector (float64): the use limit, the creep speed, the net buoyancy, the
+# (reverse, forward) thrust limits, the surge/sway/heave linear and quadratic damping,
+# then the allocation (n, 3) row by row
+_C_LIMIT, _C_CREEP, _C_NB, _C_LO, _C_HI, _C_LIN, _C_QUAD, _C_ALLOC = 0, 1, 2, 3, 4, 5, 8, 11
+
+
+def pack_capability(profile: Any) -> np.ndarray | None:
+    """The capability vector of a :class:`~auvsim.speed_profile.SpeedProfile`'s
+    :class:`~auvsim.speed_profile.Capability` (None without one, or with an allocation
+    that is not a C-ordered float64 (n, 3) array: numpy's product would then take
+    another BLAS path)."""
+    cap = profile.capability
+    if cap is None:
+        return None
+    a = cap.allocation
+    if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2
+            and a.shape[1] == 3 and a.flags.c_contiguous):
+        return None
+    lo, hi = cap.limits
+    head = [cap.limit, profile.creep_speed, cap.net_buoyancy, float(lo), float(hi),
+            *cap.linear, *cap.quadratic]
+    return np.concatenate([np.array(head, dtype=float), a.ravel()])
+
+
+@njit(cache=True, error_model="numpy")
+def usage_along(C: np.ndarray, tx: float, ty: float, tz: float, cx: float, cy: float,
+                cz: float, u: float) -> float:  # pragma: no cover - compiled
+    """:meth:`Capability.usage_along` (``Capability.body``, then ``usage``), the same
+    arithmetic; NaN where a thruster's share is NaN (Python's ``max`` then depends on
+    the order, so the caller leaves that case to Python)."""
+    wx, wy, wz = u * tx - cx, u * ty - cy, u * tz - cz
+    h = _hypot(tx, ty)
+    if h < 1e-9:
+        b0, b1, b2 = 0.0, _hypot(wx, wy), wz
+    else:
+        hx, hy = tx / h, ty / h
+        b0, b1, b2 = wx * hx + wy * hy, -wx * hy + wy * hx, wz
+    tau = np.empty(3)
+    tau[0] = C[_C_LIN] * b0 + C[_C_QUAD] * b0 * abs(b0)
+    tau[1] = C[_C_LIN + 1] * b1 + C[_C_QUAD + 1] * b1 * abs(b1)
+    tau[2] = C[_C_LIN + 2] * b2 + C[_C_QUAD + 2] * b2 * abs(b2)
+    tau[2] -= C[_C_NB]
+    n = (C.shape[0] - _C_ALLOC) // 3
+    f = np.dot(C[_C_ALLOC : _C_ALLOC + 3 * n].reshape((n, 3)), tau)
+    lo, hi = C[_C_LO], C[_C_HI]
+    m = -math.inf
+    for i in range(n):
+        a, b = f[i] / hi, f[i] / lo
+        if a != a or b != b:
+            return math.nan
+        m = a if a > m else m
+        m = b if b > m else m
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def capable(C: np.ndarray, A: np.ndarray, s_ref: float, cx: float, cy: float,
+            cz: float) -> bool:  # pragma: no cover - compiled
+    """Whether :meth:`SpeedProfile.check` passes (returns None) for the carrot's segment
+    at ``s_ref`` (``Path.segment_at``) in the water ``(cx, cy, cz)``: the creep speed
+    along it with the reserve kept. False also for a NaN use (Python decides)."""
+    k = _segment_at(A, s_ref)
+    b = int(A[_O_SEGP]) + 7 * k
+    return usage_along(C, A[b + 3], A[b + 4], A[b + 5], cx, cy, cz,
+                       C[_C_CREEP]) <= C[_C_LIMIT]

@@ -15,7 +15,9 @@ compiled twins the flight already holds, in the same order:
   and block of normals);
 - the guidance step (:func:`auvsim.guidance_kernel.step`, with the heading of
   ``VehicleState.yaw`` and the hold's speed as :meth:`~auvsim.guidance.Guidance.update`
-  computes them);
+  computes them), and in the turbulence of a uniform profile its capability check once a
+  second (:func:`auvsim.guidance_kernel.capable`) where it passes and has nothing to
+  reset;
 - the controller's hold and sample (:func:`auvsim.control.kernel.update`) and the
   actuator write (with a thruster fault, :meth:`~auvsim.disturbances.ThrusterFault.apply`);
 - the trajectory row (:func:`auvsim.monitor_kernel.record`, and the reference's
@@ -68,8 +70,8 @@ RET_PROGRESS, RET_MONITOR, RET_GUIDANCE, RET_RECORD, RET_CLEAR, RET_CONTACT, RET
 # int vector iv (run's first argument)
 (I_MODEL, I_DATA, I_TIME, I_NCON, I_QPOS, I_QVEL, I_CTRL, I_ARMED, I_HTIME, I_STEP,
  I_NCTRL, I_NREC, I_MODE, I_UPDATES, I_ROW, I_CODE, I_SAMPLES, I_NEXT, I_GS, I_HAS_G,
- I_NACT, I_NU, I_NAV, I_WATER, I_FAULT) = range(25)
-NI = 25
+ I_NACT, I_NU, I_NAV, I_WATER, I_FAULT, I_CHECK, I_FAILING) = range(27)
+NI = 27
 # float vector fv
 F_CDT, F_SHOWN, F_TNEXT, F_TOUT, F_PERIOD, F_STALL, F_FSCALE, F_FSTART, F_EVERY = range(9)
 NF = 9
@@ -121,6 +123,8 @@ if AVAILABLE:
     _cupdate = control_kernel.update
     _rotation = control_kernel.rotation
     _G_MODE, _G_NSTATE = guidance_kernel.S_MODE, guidance_kernel.NSTATE
+    _CODE_CHECK = guidance_kernel.CODE_CHECK
+    _capable = guidance_kernel.capable
 
     @njit(cache=True, nogil=True, error_model="numpy")
     def _seen(nP: np.ndarray, nS: np.ndarray, nZ: np.ndarray, t: float, pos: np.ndarray,
@@ -153,13 +157,15 @@ if AVAILABLE:
     def run(iv: np.ndarray, fv: np.ndarray, mN: np.ndarray, mF: np.ndarray, gA: np.ndarray,
             cP: np.ndarray, cS: np.ndarray, cO: np.ndarray, R: np.ndarray,
             acts: np.ndarray, hP: np.ndarray, nP: np.ndarray, nS: np.ndarray,
-            nZ: np.ndarray, nE: np.ndarray) -> int:  # pragma: no cover - compiled
+            nZ: np.ndarray, nE: np.ndarray, cC: np.ndarray) -> int:  # pragma: no cover
         """Fly from grid step ``iv[I_STEP]`` until the next ``RET_*`` event (module
         docstring); the loop's counters stay in ``iv`` and ``fv``. ``hP``: the
         hydrodynamics' parameters (the water the monitor is given, at ``iv[I_WATER]``
         of ``mF`` when that is not -1); ``nP``, ``nS``, ``nZ``: the navigation estimate's
         parameters, state and normals (with ``iv[I_NAV]``), ``nE`` the estimate seen
-        (position, quaternion); ``iv[I_FAULT]``: the faulty thruster (-1: none)."""
+        (position, quaternion); ``iv[I_FAULT]``: the faulty thruster (-1: none); ``cC``:
+        the guidance's capability vector (with ``iv[I_CHECK]``: the capability check of
+        the turbulence of a uniform profile, in the water of ``hP``)."""
         m, d = iv[I_MODEL], iv[I_DATA]
         tm = carray(_f64(iv[I_TIME]), (1,))
         ncon = carray(_i32(iv[I_NCON]), (1,))
@@ -213,6 +219,11 @@ if AVAILABLE:
                     yaw = math.atan2(Rm[1, 0], Rm[0, 0])
                     gp, gq = pe, qe
                 gcode = _gstep(gA, t, gp, vnorm, yaw)
+                if gcode == _CODE_CHECK and iv[I_CHECK] != 0 and iv[I_FAILING] == 0:
+                    # Guidance._check_capability, where it passes with nothing to reset
+                    cx, cy, cz = _water(hP, 0.0, t)
+                    if _capable(cC, gA, gA[o + 11], cx, cy, cz):
+                        gcode = 0
                 mode = int(gA[o + 8])
                 iv[I_MODE], iv[I_HAS_G] = mode, 1
                 if gcode != 0 or mode == _DONE or gA[o + 15] >= fv[F_STALL]:

@@ -174,6 +174,40 @@ def test_a_time_varying_current_checks_capability_the_same_way():
     assert a.exceeded is not None and a.exceeded == b.exceeded
 
 
+def test_the_capability_use_is_the_python_one_bit_for_bit():
+    """:func:`guidance_kernel.usage_along` against ``Capability.usage_along`` on the
+    standard vehicle's capability, over random directions (vertical ones too), waters
+    and speeds; :func:`guidance_kernel.capable` is ``SpeedProfile.check``'s verdict."""
+    from auvsim.flight import _standard_capability
+
+    cap = _standard_capability()
+    g = Guidance(W, STOPS, capability=cap, current=TurbulentCurrent.around(
+        CurrentField.uniform((0.0, 0.0, 0.0)), np.zeros((4, 3))), compiled=True)
+    C = gk.pack_capability(g.profile)
+    assert C is not None
+    rng = np.random.default_rng(3)
+    dirs = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0])] + [
+        d / np.linalg.norm(d) for d in rng.normal(0.0, 1.0, (300, 3))]
+    verdicts = set()
+    for t in dirs:
+        for _ in range(4):
+            c = rng.normal(0.0, 0.5, 3)
+            u = float(rng.uniform(0.0, 1.5))
+            ref = cap.usage_along(t, c, u)
+            got = gk.usage_along(C, *t.tolist(), *c.tolist(), u)
+            assert got == ref or (math.isnan(got) and math.isnan(ref)), (t, c, u)
+    for k in range(g.path.n_segments):
+        if k not in g.path.live:
+            continue
+        s = float(g.path.s_vertex[k]) + 0.5 * float(g.path.segment_lengths[k])
+        for _ in range(20):
+            c = rng.normal(0.0, 0.6, 3)
+            ok = g.profile.check(k, g.path.unit[k], c) is None
+            assert gk.capable(C, g._A, s, *c.tolist()) == ok
+            verdicts.add(ok)
+    assert verdicts == {True, False}  # both outcomes were met
+
+
 def test_errors_leave_the_state_as_it_was_and_any_position_array_is_read_alike():
     """Time going back, a non-finite or a 4-vector position raise the same errors and
     change nothing; a list, a strided view, float32 and a (1, 3) array give the same

@@ -12,7 +12,7 @@ import pytest
 
 from auvsim import flight as fm
 from auvsim import loop_kernel as lk
-from auvsim.disturbances import draw, run_rng
+from auvsim.disturbances import RunDisturbance, draw, run_rng
 from planner.uncertainty import Uncertainty
 
 pytestmark = pytest.mark.skipif(not lk.AVAILABLE, reason="numba is not installed")
@@ -88,6 +88,8 @@ def test_an_envelope_run_flies_in_the_compiled_loop_as_in_the_per_update_loop(
     got = _fly(monkeypatch, group_a, group_a_plan, 100.0, True, d)
     assert not ref[3] and "fast" not in ref[2].stage_s
     assert got[3][lk.RET_NAV] == 1 and got[2].stage_s["fast"] > 0.0
+    # the capability check once a second of turbulence stays in the loop where it passes
+    assert got[3][lk.RET_GUIDANCE] < 30
     _same_flight(ref, got)
     # the estimate, not the truth, was flown: the same run without the navigation error
     # differs
@@ -96,6 +98,20 @@ def test_an_envelope_run_flies_in_the_compiled_loop_as_in_the_per_update_loop(
     other = _fly(monkeypatch, group_a, group_a_plan, 100.0, True, still)
     assert other[0].recorder.arrays()["qpos"].tobytes() != got[0].recorder.arrays()[
         "qpos"].tobytes()
+
+
+def test_a_current_beyond_the_vehicle_ends_the_flight_the_same_in_the_compiled_loop(
+        monkeypatch, group_a, group_a_plan):
+    """0.8 m/s of mean current with turbulence (the vehicle stems about 0.58 m/s): the
+    compiled capability check fails, Python takes the check over, and the flight ends
+    as the per-update loop ends it."""
+    u = Uncertainty()
+    d = RunDisturbance(u, 0.8, 20.0, 7, 8, None, (0.0, 0.0, 0.0))
+    ref = _fly(monkeypatch, group_a, group_a_plan, 200.0, False, d)
+    got = _fly(monkeypatch, group_a, group_a_plan, 200.0, True, d)
+    assert got[2].status == "current_exceeds_capability" and got[2].t_end < 200.0
+    assert got[3][lk.RET_GUIDANCE] >= 2  # the failing checks went back to Python
+    _same_flight(ref, got)
 
 
 def test_the_compiled_loop_is_not_taken_where_it_does_not_cover(group_a, group_a_plan):
