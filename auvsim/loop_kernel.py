@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from auvsim.disturbances import NavigationEstimate
+
 try:  # numba is a dependency; the per-update loop stays the reference without it
     from llvmlite import binding as _llvm
     from llvmlite import ir
@@ -75,9 +77,13 @@ NI = 27
 # float vector fv
 F_CDT, F_SHOWN, F_TNEXT, F_TOUT, F_PERIOD, F_STALL, F_FSCALE, F_FSTART, F_EVERY = range(9)
 NF = 9
-# the navigation estimate's arrays (auvsim.disturbances.NavigationEstimate)
-_NP_SIGMA, _NP_RATE, _NP_DRIFT, _NP_HEADING, _NP_T0 = range(5)
-_NS_NEXT, _NS_FIX, _NS_HAS_T, _NS_T_LAST, _NS_EX, _NS_EY = range(6)
+# the navigation estimate's arrays: their layout is NavigationEstimate's own
+_NP_SIGMA, _NP_RATE, _NP_DRIFT, _NP_HEADING, _NP_T0 = (
+    NavigationEstimate.P_SIGMA, NavigationEstimate.P_RATE, NavigationEstimate.P_DRIFT,
+    NavigationEstimate.P_HEADING, NavigationEstimate.P_T0)
+_NS_NEXT, _NS_FIX, _NS_HAS_T, _NS_T_LAST, _NS_EX, _NS_EY = (
+    NavigationEstimate.S_NEXT, NavigationEstimate.S_FIX, NavigationEstimate.S_HAS_T,
+    NavigationEstimate.S_T_LAST, NavigationEstimate.S_EX, NavigationEstimate.S_EY)
 
 _HOLD = 1.0  # GuidanceMode.HOLD
 _DONE = 2  # GuidanceMode.DONE
